@@ -53,35 +53,64 @@ class Factorization:
         return x
 
 
-def factorize(a: sps.spmatrix, backend: str = "auto") -> Factorization:
-    """Factorize the square sparse matrix ``a`` with the chosen backend."""
-    backend = resolve_backend(backend)
-    a = sps.csr_matrix(a)
-    if a.shape[0] != a.shape[1]:
-        raise LinearSolverError(f"matrix is not square: {a.shape}")
-    if not np.all(np.isfinite(a.data)):
-        bad = np.unique(np.repeat(np.arange(a.shape[0]), np.diff(a.indptr))[~np.isfinite(a.data)])
-        raise LinearSolverError(f"matrix has non-finite entries in rows {bad[:20].tolist()}")
-    if backend == "pardiso":
+class DirectSolver:
+    """A reusable sparse direct solver.
+
+    ``"auto"`` uses pypardiso for systems of at least ``pardiso_min_size`` unknowns when it is
+    installed, SuperLU otherwise: creating a pardiso handle costs ~0.7 s once (measured on this
+    machine kind), and below ~10^4 unknowns SuperLU factorizes faster than that. The pardiso
+    handle is created once per ``DirectSolver`` and reused; a pardiso :class:`Factorization`
+    stays valid only until the next ``factorize`` call on the same solver.
+    """
+
+    def __init__(self, backend: str = "auto", pardiso_min_size: int = 10_000) -> None:
+        self.requested = backend
+        self.backend = resolve_backend(backend)
+        self.pardiso_min_size = pardiso_min_size if backend in ("auto", "direct") else 0
+        self._pardiso = None
+
+    def factorize(self, a: sps.spmatrix) -> Factorization:
+        a = sps.csr_matrix(a, dtype=np.float64)
+        if a.shape[0] != a.shape[1]:
+            raise LinearSolverError(f"matrix is not square: {a.shape}")
+        if not np.all(np.isfinite(a.data)):
+            bad = np.unique(np.repeat(np.arange(a.shape[0]), np.diff(a.indptr))[~np.isfinite(a.data)])
+            raise LinearSolverError(f"matrix has non-finite entries in rows {bad[:20].tolist()}")
+        empty = np.flatnonzero(np.diff(a.indptr) == 0)
+        if empty.size:
+            raise LinearSolverError(f"matrix is singular: empty rows {empty[:20].tolist()}")
+        if self.backend == "pardiso" and a.shape[0] >= self.pardiso_min_size:
+            return self._factorize_pardiso(a)
+        try:
+            lu = spla.splu(a.tocsc(), permc_spec="COLAMD")
+        except RuntimeError as e:  # SuperLU: "Factor is exactly singular"
+            raise LinearSolverError(f"scipy SuperLU: {e}") from e
+        return Factorization("scipy", lu.solve)
+
+    def _factorize_pardiso(self, a: sps.csr_matrix) -> Factorization:
         import pypardiso
 
-        solver = pypardiso.PyPardisoSolver()
-        solver.set_iparm(1, 1)
-        a = a.astype(np.float64)
+        if self._pardiso is None:
+            self._pardiso = pypardiso.PyPardisoSolver()
+        solver = self._pardiso
         a.sort_indices()
-        solver.factorize(a)
+        try:
+            solver.factorize(a)
+        except ValueError as e:
+            raise LinearSolverError(f"pardiso: {e}") from e
 
         def solve(b: np.ndarray) -> np.ndarray:
             return solver.solve(a, np.asarray(b, dtype=np.float64))
 
         return Factorization("pardiso", solve)
-    try:
-        lu = spla.splu(a.tocsc(), permc_spec="COLAMD")
-    except RuntimeError as e:  # SuperLU: "Factor is exactly singular"
-        raise LinearSolverError(f"scipy SuperLU: {e}") from e
-    return Factorization("scipy", lu.solve)
 
 
-def solve(a: sps.spmatrix, b: np.ndarray, backend: str = "auto") -> np.ndarray:
+def factorize(a: sps.spmatrix, backend: "str | DirectSolver" = "auto") -> Factorization:
+    """Factorize the square sparse matrix ``a`` (a backend name or a reusable solver)."""
+    solver = backend if isinstance(backend, DirectSolver) else DirectSolver(backend)
+    return solver.factorize(a)
+
+
+def solve(a: sps.spmatrix, b: np.ndarray, backend: "str | DirectSolver" = "auto") -> np.ndarray:
     """Solve ``a x = b`` by a sparse direct method."""
     return factorize(a, backend)(b)
