@@ -4,7 +4,9 @@ from __future__ import annotations
 from types import SimpleNamespace
 
 import numpy as np
+import pytest
 
+from refstate_dfm.grids import Grid
 from refstate_dfm.grids.structured import rectangle_triangles
 
 # Networks on an 8 x 8 lattice of the unit square, as lattice-index segments (i0, j0, i1, j1).
@@ -39,3 +41,18 @@ def lattice_mesh(segments, n: int = 8, pattern: str = "right") -> SimpleNamespac
             poly.append(k)
     return SimpleNamespace(points=np.asarray(g.nodes), triangles=np.asarray(g.cell_nodes),
                            fracture_edges=np.array(edges), fracture_polyline=np.array(poly))
+
+
+def check_grid_invariants(g: Grid, area: float) -> None:
+    assert np.all(g.cell_volumes > 0)
+    assert g.cell_volumes.sum() == pytest.approx(area, rel=1e-12)
+    # outward normals of each cell close: sum_f s_f n_f = 0
+    closure = g.divergence() @ g.face_normals
+    assert np.abs(closure).max() <= 1e-12 * g.face_areas.max()
+    # every face has one or two cells, every cell three distinct faces
+    assert np.all(g.face_cells[:, 0] >= 0)
+    counts = np.bincount(g.cell_faces.ravel(), minlength=g.num_faces)
+    np.testing.assert_array_equal(counts, 1 + (g.face_cells[:, 1] >= 0))
+    # the normal points out of face_cells[:, 0]
+    d = g.face_centers - g.cell_centers[g.face_cells[:, 0]]
+    assert np.all(np.einsum("ij,ij->i", d, g.face_normals) > 0)

@@ -8,7 +8,7 @@ from refstate_dfm.grids import Grid, GridError
 from refstate_dfm.grids.mdgrid import FRACTURE_WALL, build_mdgrid
 from refstate_dfm.grids.structured import rectangle_triangles
 
-from lattice import NETWORKS, lattice_mesh
+from lattice import NETWORKS, check_grid_invariants, lattice_mesh
 
 BOX = (0.0, 0.0, 1.0, 1.0)
 
@@ -22,21 +22,6 @@ EXPECTED = {
     "crossing": (2, 0, {2: 9}),
     "single_element": (1, 1, {1: 2}),
 }
-
-
-def check_grid_invariants(g: Grid, area: float) -> None:
-    assert np.all(g.cell_volumes > 0)
-    assert g.cell_volumes.sum() == pytest.approx(area, rel=1e-12)
-    # outward normals of each cell close: sum_f s_f n_f = 0
-    closure = g.divergence() @ g.face_normals
-    assert np.abs(closure).max() <= 1e-12 * g.face_areas.max()
-    # every face has one or two cells, every cell three distinct faces
-    assert np.all(g.face_cells[:, 0] >= 0)
-    counts = np.bincount(g.cell_faces.ravel(), minlength=g.num_faces)
-    np.testing.assert_array_equal(counts, 1 + (g.face_cells[:, 1] >= 0))
-    # the normal points out of face_cells[:, 0]
-    d = g.face_centers - g.cell_centers[g.face_cells[:, 0]]
-    assert np.all(np.einsum("ij,ij->i", d, g.face_normals) > 0)
 
 
 @pytest.mark.parametrize("name", sorted(NETWORKS))
