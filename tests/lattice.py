@@ -40,7 +40,8 @@ def lattice_mesh(segments, n: int = 8, pattern: str = "right") -> SimpleNamespac
             edges.append((idx(i0 + s * di, j0 + s * dj), idx(i0 + (s + 1) * di, j0 + (s + 1) * dj)))
             poly.append(k)
     return SimpleNamespace(points=np.asarray(g.nodes), triangles=np.asarray(g.cell_nodes),
-                           fracture_edges=np.array(edges), fracture_polyline=np.array(poly))
+                           fracture_edges=np.array(edges, dtype=int).reshape(-1, 2),
+                           fracture_polyline=np.array(poly, dtype=int))
 
 
 def check_grid_invariants(g: Grid, area: float) -> None:

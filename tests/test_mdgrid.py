@@ -131,3 +131,11 @@ def test_split_is_deterministic() -> None:
     b = build_mdgrid(lattice_mesh(NETWORKS["X"]), BOX)
     np.testing.assert_array_equal(a.matrix.cell_nodes, b.matrix.cell_nodes)
     np.testing.assert_array_equal(a.interface.matrix_face, b.interface.matrix_face)
+
+
+def test_no_fractures() -> None:
+    mesh = lattice_mesh([])
+    md = build_mdgrid(mesh, BOX)
+    check_grid_invariants(md.matrix, 1.0)
+    assert md.fracture.num_cells == 0 and md.interface.num_cells == 0
+    assert md.summary()["intersections"] == 0 and md.num_blocks == 1

@@ -320,7 +320,8 @@ def build_mdgrid(mesh, box, *, boundary_tol: float | None = None) -> MixedDimens
     key = np.column_stack([inc_node, comp_min[label[inc]]])
     uniq, comp_of_inc = np.unique(key, axis=0, return_inverse=True)
     comp_of_inc = comp_of_inc.ravel()
-    first_of_node = np.r_[True, uniq[1:, 0] != uniq[:-1, 0]]
+    first_of_node = np.ones(uniq.shape[0], dtype=bool)
+    first_of_node[1:] = uniq[1:, 0] != uniq[:-1, 0]
     new_id = np.empty(uniq.shape[0], dtype=np.int64)
     new_id[first_of_node] = uniq[first_of_node, 0]
     extra = np.flatnonzero(~first_of_node)
