@@ -45,6 +45,7 @@ def test_zero_iterations_when_already_converged() -> None:
     assert res.converged and res.iterations == 0 and not res.history
 
 
+@pytest.mark.filterwarnings("ignore:overflow encountered")
 def test_line_search_globalizes_arctan() -> None:
     # plain Newton diverges for arctan from x0 = 3; backtracking converges
     fun = ad_residual(lambda x: x.apply(np.arctan(x.val), 1.0 / (1.0 + x.val**2)))
@@ -63,6 +64,7 @@ def test_singular_jacobian_names_the_empty_equation() -> None:
     assert e.value.reason == "singular"
 
 
+@pytest.mark.filterwarnings("ignore:invalid value encountered in log")
 def test_non_finite_residual_is_located() -> None:
     fun = ad_residual(lambda x: af.log(x))
     with pytest.raises(NewtonError, match=r"non-finite residual") as e:
