@@ -4,9 +4,11 @@ The solver knows nothing about physics: it gets a function ``F(x) -> (residual, 
 optionally a function ``state(x)`` returning an integer state per fracture cell (0 open, 1 stick,
 2 slip) that is logged and used to name the cells that keep flipping when Newton fails.
 
-Convergence (both must hold): ``|D_r r|_rms <= residual_tol`` and
-``|D_x dx|_rms <= increment_tol`` with diagonal scalings ``D_r``, ``D_x`` (default 1). A point
-whose scaled residual is already below the tolerance is accepted with zero iterations.
+Convergence: ``|D_r r|_rms <= residual_tol`` and either ``|D_x dx|_rms <= increment_tol`` or
+the iteration was a full step that changed no contact state (then the semi-smooth
+linearization was exact on the current branch, so a small residual is conclusive). ``D_r``,
+``D_x`` are diagonal scalings (default 1). A point whose scaled residual is already below the
+tolerance is accepted with zero iterations.
 """
 from __future__ import annotations
 
@@ -147,7 +149,8 @@ def newton(
             flips[int(c)] = flips.get(int(c), 0) + 1
         s_prev = s
         history.append(NewtonIteration(it, rnorm, inc, step, _counts(s), changed, t_asm, t_sol))
-        if rnorm <= options.residual_tol and inc <= options.increment_tol:
+        settled = step == 1.0 and changed.size == 0
+        if rnorm <= options.residual_tol and (inc <= options.increment_tol or settled):
             result.x, result.converged, result.iterations = x, True, it
             return result
     cycling = np.array(sorted(c for c, n in flips.items() if n >= 2), dtype=int)

@@ -1,0 +1,8 @@
+site_name: refstate_dfm
+site_description: Consistent reference-state initialization of fractured poromechanics models
+docs_dir: docs
+nav:
+  - Home: index.md
+  - Geometry and scene files: geometry_and_scenes.md
+  - Grids: grids.md
+  - Flow discretization: flow_discretization.md

@@ -1,0 +1,282 @@
+"""The ``refstate-dfm`` command line (DESIGN §7).
+
+Subcommands: ``mesh SCENE`` (clean, mesh, build the grids) and ``demo`` (the Salt Cove scene at a
+modest resolution). Bad input exits with code 2 and one line ``refstate-dfm: error: ...`` on
+stderr; nothing is written to ``--out`` unless every stage succeeded.
+"""
+from __future__ import annotations
+
+import argparse
+import contextlib
+import importlib.resources
+import os
+import shutil
+import sys
+import tempfile
+import time
+import tomllib
+from collections.abc import Callable, Iterator, Sequence
+from pathlib import Path
+from typing import Any
+
+from . import __version__
+from .data import DataError, synthetic_network
+from .scene import Scene, SceneError, load_scene, load_scene_text, parse_overrides, scene_from_dict
+
+__all__ = ["main", "build_parser"]
+
+PROG = "refstate-dfm"
+#: the demo resolution (the paper uses 1 m / 30 m)
+DEMO_OVERRIDES = {"mesh.h_fracture": 2.0, "mesh.h_far": 50.0}
+
+
+class CLIError(Exception):
+    """A user error detected by the command line itself (e.g. --out is a file)."""
+
+
+def _known_errors() -> tuple[type[BaseException], ...]:
+    """Errors that mean bad input (exit 2), not a bug: the stage modules' own error types."""
+    errors: list[type[BaseException]] = [SceneError, DataError, FileNotFoundError, CLIError]
+    for module, name in (("geometry.network", "NetworkError"), ("geometry.cleanup", "NetworkError"),
+                         ("geometry.mesher", "MeshError"), ("grids.grid", "GridError")):
+        try:
+            mod = importlib.import_module(f"refstate_dfm.{module}")
+        except ImportError:
+            continue
+        if isinstance(err := getattr(mod, name, None), type) and issubclass(err, BaseException):
+            errors.append(err)
+    return tuple(dict.fromkeys(errors))
+
+
+# --------------------------------------------------------------------------------------------
+# helpers
+# --------------------------------------------------------------------------------------------
+@contextlib.contextmanager
+def _stdout_to_stderr(enabled: bool) -> Iterator[None]:
+    """Send everything written to file descriptor 1 (also by C libraries such as gmsh) to
+    stderr, so that ``--json`` leaves only the JSON on stdout."""
+    if not enabled:
+        yield
+        return
+    sys.stdout.flush()
+    saved = os.dup(1)
+    try:
+        os.dup2(2, 1)
+        with contextlib.redirect_stdout(sys.stderr):
+            yield
+    finally:
+        sys.stdout.flush()
+        os.dup2(saved, 1)
+        os.close(saved)
+
+
+@contextlib.contextmanager
+def _progress(enabled: bool, total: int) -> Iterator[Callable[[str], None]]:
+    """A stage display on stderr (rich); ``advance(name)`` starts stage ``name``."""
+    if not enabled:
+        yield lambda name: None
+        return
+    from rich.console import Console
+    from rich.progress import BarColumn, Progress, SpinnerColumn, TextColumn, TimeElapsedColumn
+
+    progress = Progress(SpinnerColumn(), TextColumn("{task.description}"), BarColumn(),
+                        TextColumn("{task.completed}/{task.total}"), TimeElapsedColumn(),
+                        console=Console(stderr=True), transient=True)
+    labels = {"clean": "cleaning the network", "mesh": "meshing (gmsh)",
+              "grid": "building the split grid", "write": "writing files"}
+    with progress:
+        task = progress.add_task("starting", total=total)
+        started = [0]
+
+        def advance(name: str) -> None:
+            if started[0]:
+                progress.advance(task)
+            started[0] += 1
+            progress.update(task, description=labels.get(name, name))
+
+        yield advance
+        progress.update(task, completed=total)
+
+
+def _check_out(out: Path | None) -> None:
+    if out is not None and out.exists() and not out.is_dir():
+        raise CLIError(f"--out {out} exists and is not a directory")
+
+
+def _commit_dir(tmp: Path, out: Path) -> None:
+    """Move the files of ``tmp`` into ``out`` (created if missing), replacing same-named files."""
+    if not out.exists():
+        os.replace(tmp, out)
+        return
+    for item in tmp.iterdir():
+        target = out / item.name
+        if target.is_dir() and not target.is_symlink():
+            shutil.rmtree(target)
+        os.replace(item, target)
+    tmp.rmdir()
+
+
+def _write_outputs(out: Path, summary: dict[str, Any],
+                   writers: Sequence[Callable[[Path], list[Path] | Path]]) -> list[str]:
+    """Run ``writers`` into a temporary directory beside ``out``, then move the files into
+    ``out``; ``summary['files']`` lists the written names (and ``summary.json``)."""
+    from .io.summary import write_summary
+
+    out = out.expanduser().absolute()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", dir=out.parent))
+    try:
+        names: list[str] = []
+        for write in writers:
+            result = write(tmp)
+            for p in result if isinstance(result, list) else [result]:
+                names.append(Path(p).name)
+        names.append("summary.json")
+        summary["files"] = names
+        write_summary(summary, tmp / "summary.json")
+        _commit_dir(tmp, out)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    return names
+
+
+def _print_mesh_block(summary: dict[str, Any]) -> None:
+    mesh, timings = summary["mesh"], summary["timings"]
+    width = max(len(k) for k in mesh)
+    print(f"mesh ({mesh.get('network_source', '?')} network)")
+    for key, value in mesh.items():
+        text = f"{value:.3g}" if isinstance(value, float) else str(value)
+        print(f"  {key:<{width}}  {text}")
+    print("timings: " + ", ".join(f"{k} {v:.2f} s" for k, v in timings.items()))
+    if summary.get("files"):
+        print(f"wrote {', '.join(summary['files'])} to {summary['out']}")
+
+
+def _mesh_job(scene: Scene, args: argparse.Namespace, extra: dict[str, Any]) -> dict[str, Any]:
+    """Run the mesh stage for ``scene``, write the outputs, return the summary."""
+    from .meshing import build_grid
+
+    out = Path(args.out) if args.out else None
+    _check_out(out)
+    show = sys.stderr.isatty() and not args.json
+    t0 = time.perf_counter()
+    with _stdout_to_stderr(args.json), _progress(show, 4 if out else 3) as advance:
+        mdg, report = build_grid(scene, quiet=True, on_stage=advance)
+        summary: dict[str, Any] = {
+            "version": __version__,
+            "scene": scene.to_dict(),
+            "scene_file": str(scene.path) if scene.path else None,
+            "mesh": report.summary(),
+            "timings": dict(report.timings),
+            "cleaning": report.cleaning.to_dict() if report.cleaning is not None else {},
+            "files": [],
+            **extra,
+        }
+        summary["timings"]["total"] = time.perf_counter() - t0  # computation, before writing
+        if out is not None:
+            advance("write")
+            from .io.plotting import plot_mesh, plot_network
+            from .io.vtk import write_mdgrid
+
+            box = scene.domain.box
+            summary["out"] = str(out)
+            _write_outputs(out, summary, [
+                lambda d: write_mdgrid(mdg, d),
+                lambda d: plot_network(report.network, d / "network.png", box=box),
+                lambda d: plot_mesh(mdg, d / "mesh.png"),
+            ])
+    return summary
+
+
+def _emit(summary: dict[str, Any], as_json: bool) -> None:
+    if as_json:
+        from .io.summary import dumps_summary
+
+        print(dumps_summary(summary))
+    else:
+        _print_mesh_block(summary)
+
+
+# --------------------------------------------------------------------------------------------
+# subcommands
+# --------------------------------------------------------------------------------------------
+def _cmd_mesh(args: argparse.Namespace) -> int:
+    scene = load_scene(args.scene, overrides=parse_overrides(args.set))
+    _emit(_mesh_job(scene, args, {}), args.json)
+    return 0
+
+
+def demo_scene(overrides: dict[str, Any] | None = None) -> tuple[Scene, str]:
+    """The packaged Salt Cove scene at the demo resolution, and the network used
+    (``"salt_cove"``, or ``"synthetic"`` when the data can be neither found nor downloaded)."""
+    resource = importlib.resources.files("refstate_dfm").joinpath("scenes/salt_cove.toml")
+    text = resource.read_text(encoding="utf-8")
+    merged = {**DEMO_OVERRIDES, **(overrides or {})}
+    try:
+        return load_scene_text(text, base_dir=Path(str(resource)).parent, overrides=merged), "salt_cove"
+    except DataError as e:
+        print(f"{PROG}: Salt Cove network unavailable ({e}); using an embedded synthetic "
+              f"network instead", file=sys.stderr)
+    raw = tomllib.loads(text)
+    fractures = {k: v for k, v in raw.get("fractures", {}).items() if k not in ("file", "segments")}
+    raw["fractures"] = {**fractures, "segments": synthetic_network().tolist()}
+    return scene_from_dict(raw, overrides=merged), "synthetic"
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    overrides = parse_overrides(args.set)  # validate --set before any data lookup
+    _check_out(Path(args.out))
+    scene, network = demo_scene(overrides)
+    _emit(_mesh_job(scene, args, {"demo": {"network": network, "stage": "mesh"}}), args.json)
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser (exposed for documentation and tests)."""
+    parser = argparse.ArgumentParser(
+        prog=PROG, description="Consistent reference-state initialization of fractured "
+                               "poromechanics models (mixed-dimensional DFM).")
+    parser.add_argument("--version", action="version", version=f"%(prog)s {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    def common(p: argparse.ArgumentParser, out_default: str | None) -> None:
+        p.add_argument("--out", metavar="DIR", default=out_default,
+                       help="write VTU files, figures and summary.json here"
+                            + (f" (default: {out_default})" if out_default else ""))
+        p.add_argument("--json", action="store_true", help="print only the JSON summary on stdout")
+        p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                       help="override a scene key, e.g. --set mesh.h_fracture=2 (repeatable)")
+
+    p = sub.add_parser("mesh", help="clean the network, mesh it and build the split grids",
+                       description="Clean the fracture network, mesh with gmsh, build the split "
+                                   "mixed-dimensional grid; print counts and quality.")
+    p.add_argument("scene", metavar="SCENE", help="scene file (TOML)")
+    common(p, None)
+    p.set_defaults(func=_cmd_mesh)
+
+    p = sub.add_parser("demo", help="the Salt Cove example at a modest resolution",
+                       description="Run the Salt Cove scene (h_fracture 2 m, h_far 50 m) and write "
+                                   "figures and summary.json. Currently: the meshing stage.")
+    common(p, "out")
+    p.set_defaults(func=_cmd_demo)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Entry point of ``refstate-dfm``; returns the exit code."""
+    args = build_parser().parse_args(argv)
+    known = _known_errors()
+    try:
+        return int(args.func(args))
+    except known as e:
+        message = " ".join(str(e).split()) or type(e).__name__
+        print(f"{PROG}: error: {message}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"{PROG}: interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())

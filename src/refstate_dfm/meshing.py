@@ -1,0 +1,108 @@
+"""The meshing stage: scene -> cleaned network -> gmsh triangle mesh -> split mixed-dimensional grid.
+
+:func:`build_grid` is the glue used by the CLI and by model construction. The heavy modules
+(gmsh) are imported when it is called, not when :mod:`refstate_dfm` is imported.
+"""
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .scene import Scene
+
+__all__ = ["MeshReport", "scene_segments", "build_grid", "MESH_KEYS"]
+
+#: the keys of the ``mesh`` block of summary.json (DESIGN §7)
+MESH_KEYS = ("matrix_cells", "fracture_cells", "interface_cells", "intersections", "min_angle_deg")
+
+
+@dataclass(frozen=True)
+class MeshReport:
+    """What the meshing stage did: cleaning report, timings (s) and grid counts."""
+
+    cleaning: Any  # geometry.cleanup.CleaningReport
+    timings: dict[str, float]
+    grid: dict[str, Any]  # MixedDimensionalGrid.summary()
+    network: Any = field(repr=False)  # the cleaned geometry.cleanup.Network
+    source: str  # "file", "segments" or "none"
+
+    def summary(self) -> dict[str, Any]:
+        """The ``mesh`` block of summary.json plus the grid and cleaning counts."""
+        out = dict(self.grid)
+        cleaning = self.cleaning.to_dict() if self.cleaning is not None else {}
+        for key, name in _CLEANING_COUNTS.items():
+            out.setdefault(key, cleaning.get(name))
+        out["network_source"] = self.source
+        return out
+
+
+#: summary key -> CleaningReport key (the full report is summary.json's ``cleaning`` block)
+_CLEANING_COUNTS = {
+    "network_points": "points",
+    "network_edges": "edges",
+    "network_crossings": "crossings",
+    "merged_points": "merged_points",
+    "snapped_endpoints": "snapped_endpoints",
+    "clipped_segments": "clipped_segments",
+    "dropped_outside": "dropped_outside",
+}
+
+
+def scene_segments(scene: Scene) -> tuple[np.ndarray, str]:
+    """The raw fracture segments of a scene as an ``(N, 4)`` array, and where they came from.
+
+    A box row in the CSV is ignored: the scene's ``domain.box`` always decides the domain.
+    """
+    fr = scene.fractures
+    if fr.file is not None:
+        from .geometry.network import read_network_csv
+
+        _csv_box, segments = read_network_csv(fr.file)
+        return np.asarray(segments, dtype=float).reshape(-1, 4), "file"
+    if fr.segments:
+        return np.asarray(fr.segments, dtype=float).reshape(-1, 4), "segments"
+    return np.zeros((0, 4)), "none"
+
+
+def build_grid(scene: Scene, *, quiet: bool = True,
+               on_stage: Callable[[str], None] | None = None) -> tuple[Any, MeshReport]:
+    """Clean the scene's network, mesh it with gmsh and build the split grid.
+
+    Returns ``(mdg, report)``. ``quiet`` silences gmsh; ``on_stage(name)`` is called before each
+    stage (``"clean"``, ``"mesh"``, ``"grid"``) for progress displays. Raises the errors of the
+    stages (``NetworkError``, ``MeshError``, ``GridError``), each naming what is wrong.
+    """
+    from .geometry.cleanup import clean_network
+    from .geometry.mesher import mesh_network
+    from .grids.mdgrid import build_mdgrid
+
+    box = tuple(float(v) for v in scene.domain.box)
+    timings: dict[str, float] = {}
+    t_start = time.perf_counter()
+
+    def stage(name: str) -> float:
+        if on_stage is not None:
+            on_stage(name)
+        return time.perf_counter()
+
+    t0 = stage("clean")
+    segments, source = scene_segments(scene)
+    network, cleaning = clean_network(segments, box, scene.fractures.tolerance)
+    timings["clean"] = time.perf_counter() - t0
+
+    t0 = stage("mesh")
+    trimesh = mesh_network(network, box, scene.mesh.h_fracture, scene.mesh.h_far, quiet=quiet)
+    timings["mesh"] = time.perf_counter() - t0
+
+    t0 = stage("grid")
+    mdg = build_mdgrid(trimesh, box)
+    timings["grid"] = time.perf_counter() - t0
+    timings["total"] = time.perf_counter() - t_start
+
+    report = MeshReport(cleaning=cleaning, timings=timings, grid=mdg.summary(),
+                        network=network, source=source)
+    return mdg, report
