@@ -4,5 +4,7 @@ docs_dir: docs
 nav:
   - Home: index.md
   - Geometry and scene files: geometry_and_scenes.md
+  - Network cleaning: cleaning.md
   - Grids: grids.md
   - Flow discretization: flow_discretization.md
+  - Mechanics discretization: mechanics_discretization.md
