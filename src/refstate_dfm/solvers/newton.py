@@ -94,13 +94,15 @@ def newton(
     increment_scale: np.ndarray | float = 1.0,
     state: Callable[[np.ndarray], np.ndarray] | None = None,
     describe: Callable[[np.ndarray], str] | None = None,
+    describe_unknowns: Callable[[np.ndarray], str] | None = None,
 ) -> NewtonResult:
     """Solve ``F(x) = 0`` from ``x0``; raise :class:`NewtonError` explaining any failure.
 
-    ``describe(indices)`` turns residual/unknown indices into names (e.g. "momentum of cell 17")
-    for error messages.
+    ``describe(rows)`` / ``describe_unknowns(cols)`` turn equation and unknown indices into names
+    (e.g. "momentum[cell 17, component 0]") for error messages.
     """
     name = describe or (lambda idx: f"indices {np.asarray(idx)[:10].tolist()}")
+    name_cols = describe_unknowns or name
     x = np.array(x0, dtype=float, copy=True)
     history: list[NewtonIteration] = []
     t0 = time.perf_counter()
@@ -121,7 +123,7 @@ def newton(
             dx = -solver.factorize(jac)(r)
         except LinearSolverError as e:
             raise NewtonError("singular", f"singular Jacobian at iteration {it}: {e}; "
-                              f"{_singular_hint(sps.csr_matrix(jac), name)}", history) from e
+                              f"{_singular_hint(sps.csr_matrix(jac), name, name_cols)}", history) from e
         t_sol = time.perf_counter() - t1
         step = 1.0
         t2 = time.perf_counter()
@@ -168,7 +170,8 @@ def _check_finite(r: np.ndarray, what: str, history: list, name: Callable[[np.nd
         raise NewtonError("non_finite", f"non-finite {what} in {name(bad)}", history, bad)
 
 
-def _singular_hint(jac: sps.csr_matrix, name: Callable[[np.ndarray], str]) -> str:
+def _singular_hint(jac: sps.csr_matrix, name: Callable[[np.ndarray], str],
+                   name_cols: Callable[[np.ndarray], str]) -> str:
     zero_rows = np.flatnonzero(np.diff(jac.indptr) == 0)
     col_nnz = np.bincount(jac.indices, minlength=jac.shape[1])
     zero_cols = np.flatnonzero(col_nnz == 0)
@@ -176,7 +179,7 @@ def _singular_hint(jac: sps.csr_matrix, name: Callable[[np.ndarray], str]) -> st
     if zero_rows.size:
         parts.append(f"empty equations: {name(zero_rows)}")
     if zero_cols.size:
-        parts.append(f"unknowns no equation depends on: {name(zero_cols)}")
+        parts.append(f"unknowns no equation depends on: {name_cols(zero_cols)}")
     if not parts:
         parts.append("no empty rows or columns; likely a rigid-body mode or a floating block "
                      "(traction boundaries on all sides, or matrix blocks cut out by fractures)")

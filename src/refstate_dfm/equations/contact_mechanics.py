@@ -1,0 +1,202 @@
+"""Fractured linear elasticity with frictional contact: unknowns, residual, one Newton step.
+
+Unknowns are increments ``dX`` over a reference ``X0`` (all zero unless given):
+``u`` (2 per matrix cell), ``u_m`` (2 per interface cell, global frame), ``lambda`` (2 per
+fracture cell, local (t, n) frame, nondimensional: traction / ``t_char``) and, where the outer
+boundary leaves rigid modes free, ``rigid`` (Lagrange multipliers, one per free mode).
+
+Equations: ``momentum`` (2 per cell), ``force_balance`` (2 per interface cell), and per fracture
+cell ``contact_normal`` and ``contact_tangential`` (DESIGN §3; ``constitutive/contact.py``).
+Effects: ``contact=False`` gives open, traction-free fractures (no ``lambda``);
+``friction=False`` gives ``lambda_t = 0``; ``dilation`` adds ``tan(theta) |[u - u0]_t|`` to the gap.
+The slip in the friction law is the tangential jump increment over the step,
+``[dX_m - dX_m,prev]_t``; the gap, aperture and normal jump use ``[u - u0]``.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.sparse as sps
+
+from ..ad import AdArray
+from ..ad import functions as af
+from ..constitutive.contact import (contact_state, normal_complementarity, tangential_complementarity,
+                                    tangential_return_map)
+from ..solvers.newton import NewtonOptions, NewtonResult, newton
+from .dofs import DofMap, stack
+from .mechanics import (MechanicsOperators, MechanicsSetupError, face_tractions, floating_blocks,
+                        interface_force_balance, momentum_balance, rigid_constraints)
+
+
+@dataclass(frozen=True)
+class ContactParameters:
+    """Contact data and scaling. ``c`` is the numerical constant (1/m): by default
+    ``contact_constant_scale / u_char`` with ``u_char = L t_char / E``."""
+
+    friction: np.ndarray | float = 0.6
+    dilation_angle: float = 0.0
+    reference_aperture: np.ndarray | float = 0.0  # a_mech,0
+    t_char: float = 1.0e6
+    c: float = 1.0
+    contact: bool = True
+    friction_on: bool = True
+    dilation: bool = False
+    tangential_form: str = "complementarity"  # or "return_map"
+    open_tol: float = 1e-10
+
+
+def default_contact_constant(youngs_modulus: float, length: float, t_char: float, scale: float = 1.0) -> float:
+    """c = scale / u_char with u_char = L t_char / E (METHODS §1.2 scaling)."""
+    return scale * youngs_modulus / (length * t_char)
+
+
+@dataclass(eq=False)
+class ContactMechanics:
+    """Residual and Newton solve of the fractured elasticity problem with contact."""
+
+    ops: MechanicsOperators
+    params: ContactParameters
+    unknowns: DofMap = field(init=False)
+    equations: DofMap = field(init=False)
+
+    def __post_init__(self) -> None:
+        mdg = self.ops.mdg
+        nc, nm, nfc = mdg.matrix.num_cells, mdg.interface.num_cells, mdg.fracture.num_cells
+        if self.params.tangential_form not in ("complementarity", "return_map"):
+            raise ValueError(f"solver tangential form {self.params.tangential_form!r} is not "
+                             "'complementarity' or 'return_map'")
+        u = {"u": 2 * nc, "u_m": 2 * nm}
+        comp = {"u": 2, "u_m": 2, "lambda": 2}
+        e = {"momentum": 2 * nc, "force_balance": 2 * nm}
+        if self.params.contact and nfc:
+            u["lambda"] = 2 * nfc
+            e["contact_normal"] = nfc
+            e["contact_tangential"] = nfc
+        elif nfc:
+            blocks = floating_blocks(mdg)
+            if blocks.size:
+                raise MechanicsSetupError(
+                    f"matrix blocks {blocks[:10].tolist()} are cut out by traction-free fractures "
+                    "(contact is off): they float; switch contact on or remove the enclosing fractures")
+        if self.ops.num_rigid:
+            u["rigid"] = self.ops.num_rigid
+            e["rigid"] = self.ops.num_rigid
+        self.unknowns = DofMap.from_dict(u, comp)
+        self.equations = DofMap.from_dict(e, {"momentum": 2, "force_balance": 2})
+        self._t_sel = _selector(nfc, 0)
+        self._n_sel = _selector(nfc, 1)
+
+    # ------------------------------------------------------------------ residual
+    def residual(self, dx: np.ndarray, dx_prev: np.ndarray, x0: np.ndarray, bc_values: np.ndarray,
+                 body_force: np.ndarray | None = None, p_f: np.ndarray | None = None
+                 ) -> dict[str, AdArray]:
+        """G(dX; dX_prev, X0): named equation blocks as AdArrays (derivatives w.r.t. dX)."""
+        p = self.params
+        v = self.unknowns.ad_variables(dx)
+        ref = self.unknowns.split(x0)
+        prev = self.unknowns.split(dx_prev)
+        u = v["u"] + ref["u"]
+        u_m = v["u_m"] + ref["u_m"]
+        t = face_tractions(self.ops, u, u_m, bc_values)
+        lam = v["lambda"] + ref["lambda"] if "lambda" in v else None
+        out = {
+            "momentum": momentum_balance(self.ops, t, body_force, p.t_char, v.get("rigid")),
+            "force_balance": interface_force_balance(self.ops, t, lam, p.t_char, p_f),
+        }
+        if lam is not None:
+            jump = self.ops.jump @ v["u_m"]  # [u - u0] in the local frame
+            jump_t, jump_n = self._t_sel @ jump, self._n_sel @ jump
+            slip = jump_t - self._t_sel @ (self.ops.jump @ prev["u_m"])
+            lam_t, lam_n = self._t_sel @ lam, self._n_sel @ lam
+            gap = np.zeros(jump_n.val.size)
+            if p.dilation:
+                gap = af.abs(jump_t) * np.tan(p.dilation_angle)
+            a_mech = jump_n + p.reference_aperture
+            out["contact_normal"] = normal_complementarity(lam_n, a_mech, gap, p.c)
+            if not p.friction_on:
+                out["contact_tangential"] = lam_t
+            elif p.tangential_form == "return_map":
+                out["contact_tangential"] = tangential_return_map(lam_t, slip, lam_n, p.friction, p.c)
+            else:
+                out["contact_tangential"] = tangential_complementarity(lam_t, slip, lam_n, p.friction, p.c,
+                                                                       p.open_tol)
+        if "rigid" in v:
+            out["rigid"] = rigid_constraints(self.ops, v["u"])
+        return out
+
+    def assemble(self, dx, dx_prev, x0, bc_values, body_force=None, p_f=None) -> tuple[np.ndarray, sps.csr_matrix]:
+        eqs = self.residual(dx, dx_prev, x0, bc_values, body_force, p_f)
+        return stack(eqs, self.equations, self.unknowns)
+
+    # ------------------------------------------------------------------ states
+    def states(self, dx: np.ndarray, dx_prev: np.ndarray, x0: np.ndarray) -> np.ndarray:
+        """0 open / 1 stick / 2 slip per fracture cell (logging and flip detection)."""
+        if "lambda" not in self.unknowns.names:
+            return np.zeros(self.ops.mdg.fracture.num_cells, dtype=np.int8)
+        d, d0, dp = (self.unknowns.split(a) for a in (dx, x0, dx_prev))
+        lam = (d["lambda"] + d0["lambda"]).reshape(-1, 2)
+        slip = (self.ops.jump @ (d["u_m"] - dp["u_m"])).reshape(-1, 2)[:, 0]
+        return contact_state(lam[:, 1], lam[:, 0], slip, np.broadcast_to(self.params.friction, lam.shape[:1]))
+
+    # ------------------------------------------------------------------ solve
+    def solve_step(self, dx_prev: np.ndarray, x0: np.ndarray, bc_values: np.ndarray,
+                   body_force: np.ndarray | None = None, p_f: np.ndarray | None = None,
+                   options: NewtonOptions = NewtonOptions(), dx_guess: np.ndarray | None = None) -> NewtonResult:
+        """Solve G(dX; dX_prev, X0) = 0 by semi-smooth Newton from ``dx_guess``.
+
+        The default guess is ``dX_prev`` except that fracture cells with zero total traction
+        start closed at one characteristic traction of compression (``lambda = (0, -1)``, as
+        PorePy does): from ``lambda = 0`` the friction bound is zero, every cell would start in
+        the open tangential branch and the first Newton matrix would be singular whenever the
+        blocks can slide.
+        """
+        start = self.initial_guess(dx_prev, x0) if dx_guess is None else dx_guess
+        return newton(lambda x: self.assemble(x, dx_prev, x0, bc_values, body_force, p_f), start, options,
+                      increment_scale=self.increment_scale(),
+                      state=lambda x: self.states(x, dx_prev, x0),
+                      describe=self.describe_equations, describe_unknowns=self.describe)
+
+    def initial_guess(self, dx_prev: np.ndarray, x0: np.ndarray) -> np.ndarray:
+        guess = dx_prev.copy()
+        if "lambda" in self.unknowns.names:
+            sl = self.unknowns.slice("lambda")
+            lam = (x0[sl] + dx_prev[sl]).reshape(-1, 2)
+            zero = np.all(lam == 0.0, axis=1)
+            g = guess[sl].reshape(-1, 2)
+            g[zero, 1] -= 1.0
+            guess[sl] = g.ravel()
+        return guess
+
+    def increment_scale(self) -> np.ndarray:
+        """Nondimensionalizes the Newton increment: displacements by 1/c (u_char), lambda by 1."""
+        s = self.unknowns.zeros()
+        for k in ("u", "u_m"):
+            s[k][:] = self.params.c
+        for k in ("lambda", "rigid"):
+            if k in s:
+                s[k][:] = 1.0
+        return self.unknowns.join(s)
+
+    def describe_equations(self, indices: np.ndarray) -> str:
+        return self._with_blocks(self.equations.describe(indices))
+
+    def describe(self, indices: np.ndarray) -> str:
+        return self._with_blocks(self.unknowns.describe(indices))
+
+    def _with_blocks(self, text: str) -> str:
+        blocks = floating_blocks(self.ops.mdg)
+        if blocks.size:
+            text += f" (blocks {blocks[:10].tolist()} are cut out by fractures and held only by contact)"
+        return text
+
+    def zeros(self) -> np.ndarray:
+        return np.zeros(self.unknowns.total)
+
+    def split(self, x: np.ndarray) -> dict[str, np.ndarray]:
+        return self.unknowns.split(x)
+
+
+def _selector(n: int, k: int) -> sps.csr_matrix:
+    """Picks component ``k`` of interleaved 2-vectors (n x 2n)."""
+    return sps.csr_matrix((np.ones(n), (np.arange(n), 2 * np.arange(n) + k)), shape=(n, 2 * n))

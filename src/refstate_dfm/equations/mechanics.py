@@ -1,0 +1,210 @@
+"""Momentum balance and interface force balance on the split grid (paper eqs. (4g)–(4h)).
+
+Operators are built once per grid (:func:`build_mechanics_operators`); the residual functions
+are pure functions of AdArrays. Conventions (``docs/grids.md``, ``docs/contact_mechanics.md``):
+
+* face tractions ``T = S u + B (g + Pi u_m) [+ grad_p p]`` (force per unit depth, along the face
+  normal; outward on boundary and wall faces); fracture walls are Dirichlet faces, both global
+  components, whose data are the interface displacements ``u_m``;
+* momentum per cell: ``div T + b |K| = 0``;
+* force balance per interface cell ``m`` of side ``s`` (-1: side 1, whose outward normal is
+  +n): ``T_wall = -s |m| (t_char R^T lambda - p_f n)``, i.e. the matrix traction on each wall is
+  the contact traction plus the fracture fluid pressure (eq. (4h), tension positive).
+
+Rows are nondimensionalized: momentum by ``t_char sqrt|K|``, force balance by ``t_char |m|``.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sps
+
+from ..ad import AdArray
+from ..discretization.mechanics_bc import VectorBC, normal_tangent_basis
+from ..discretization.mpsa import MechanicsDiscretization, mpsa
+from ..discretization.stiffness import Stiffness
+from ..grids.mdgrid import FRACTURE_WALL, SIDE_NAMES, MixedDimensionalGrid
+
+MECHANICS_BC_TYPES = ("traction", "rollers", "fixed")
+
+
+class MechanicsSetupError(ValueError):
+    """The mechanics problem is ill-posed as set up (names the side, block or face)."""
+
+
+def mechanics_bc(mdg: MixedDimensionalGrid, sides: dict[str, str]) -> VectorBC:
+    """Boundary types per box side ('traction', 'rollers', 'fixed'); walls Dirichlet (global)."""
+    g = mdg.matrix
+    groups: dict[str, list[np.ndarray]] = {"neumann": [], "rollers": [], "dirichlet": []}
+    for side in SIDE_NAMES:
+        kind = sides.get(side, "traction")
+        if kind not in MECHANICS_BC_TYPES:
+            raise MechanicsSetupError(f"boundary.{side}.mechanics: unknown type {kind!r}; "
+                                      f"choose from {MECHANICS_BC_TYPES}")
+        key = {"traction": "neumann", "rollers": "rollers", "fixed": "dirichlet"}[kind]
+        groups[key].append(mdg.side_faces(side))
+    groups["dirichlet"].append(np.flatnonzero(mdg.face_side == FRACTURE_WALL))
+    cat = {k: np.concatenate(v) if v else np.zeros(0, int) for k, v in groups.items()}
+    return VectorBC.from_faces(g, dirichlet=cat["dirichlet"], neumann=cat["neumann"], rollers=cat["rollers"])
+
+
+@dataclass(frozen=True, eq=False)
+class MechanicsOperators:
+    """Linear operators of the mechanics on a split grid, computed once."""
+
+    mdg: MixedDimensionalGrid
+    disc: MechanicsDiscretization
+    bc: VectorBC
+    div: sps.csr_matrix  # (2Nc x 2Nf)
+    mortar_to_faces: sps.csr_matrix  # (2Nf x 2Nm): u_m as Dirichlet data of wall faces
+    wall_traction: sps.csr_matrix  # (2Nm x 2Nf): wall rows of T
+    jump: sps.csr_matrix  # (2Nfc x 2Nm): R (u_side2 - u_side1)
+    contact_to_mortar: sps.csr_matrix  # (2Nm x 2Nfc): -s |m| R^T  (times t_char)
+    pressure_to_mortar: sps.csr_matrix  # (2Nm x Nfc): -s |m| n  (times -p_f)
+    rigid: sps.csr_matrix | None  # (k x 2Nc) constraints removing unconstrained rigid modes
+    momentum_scale: np.ndarray  # (2Nc,) 1 / sqrt|K|
+    force_scale: np.ndarray  # (2Nm,) 1 / |m|
+
+    @property
+    def num_rigid(self) -> int:
+        return 0 if self.rigid is None else self.rigid.shape[0]
+
+
+def build_mechanics_operators(mdg: MixedDimensionalGrid, stiffness: Stiffness, bc: VectorBC,
+                              disc: MechanicsDiscretization | None = None) -> MechanicsOperators:
+    """MPSA on the split grid plus the interface operators; see the module docstring."""
+    g, itf, fr = mdg.matrix, mdg.interface, mdg.fracture
+    walls = itf.matrix_face
+    d = bc.dirichlet
+    if walls.size and not (np.all(d[walls]) and (bc.basis is None or np.allclose(bc.basis[walls], np.eye(2)))):
+        raise MechanicsSetupError("fracture wall faces must be Dirichlet in both global components")
+    disc = disc if disc is not None else mpsa(g, stiffness, bc)
+    rot = fr.rotations()  # (Nfc, 2, 2) rows t, n
+    nm = itf.num_cells
+    blocks = -itf.side[:, None, None] * itf.cell_volumes[:, None, None] * np.transpose(rot[itf.fracture_cell], (0, 2, 1))
+    rows = 2 * np.arange(nm)[:, None, None] + np.arange(2)[None, :, None]
+    cols = 2 * itf.fracture_cell[:, None, None] + np.arange(2)[None, None, :]
+    rows, cols = np.broadcast_arrays(rows, cols)
+    contact_to_mortar = sps.csr_matrix((blocks.ravel(), (rows.ravel(), cols.ravel())),
+                                       shape=(2 * nm, 2 * fr.num_cells))
+    pn = -itf.side[:, None] * itf.cell_volumes[:, None] * fr.normals[itf.fracture_cell]
+    pressure_to_mortar = sps.csr_matrix(
+        (pn.ravel(), (np.arange(2 * nm), np.repeat(itf.fracture_cell, 2))), shape=(2 * nm, fr.num_cells))
+    return MechanicsOperators(
+        mdg=mdg, disc=disc, bc=bc, div=g.divergence(dim=2),
+        mortar_to_faces=itf.mortar_to_matrix(2), wall_traction=itf.matrix_to_mortar(2),
+        jump=itf.jump(rot), contact_to_mortar=contact_to_mortar, pressure_to_mortar=pressure_to_mortar,
+        rigid=rigid_mode_constraints(mdg, bc),
+        momentum_scale=np.repeat(1.0 / np.sqrt(g.cell_volumes), 2),
+        force_scale=np.repeat(1.0 / itf.cell_volumes, 2) if nm else np.zeros(0))
+
+
+def rigid_mode_constraints(mdg: MixedDimensionalGrid, bc: VectorBC, tol: float = 1e-10) -> sps.csr_matrix | None:
+    """Constraints on the rigid-body modes that the outer Dirichlet data leaves free.
+
+    The rigid modes (x- and y-translation, rotation about the centroid) are evaluated on the
+    Dirichlet components of the outer boundary faces (in their face basis); the modes in the
+    null space of that matrix are unconstrained. For each, one row ``sum_K |K| r(x_K) . u_K``
+    over the cells of the blocks that touch the outer boundary is returned (None if all three
+    modes are fixed). They enter the momentum balance with Lagrange multipliers, so a balanced
+    traction load leaves the multipliers at zero; an unbalanced one is reported by them.
+    """
+    g = mdg.matrix
+    outer = (mdg.face_side >= 0) & (mdg.face_side < FRACTURE_WALL)
+    xc = g.cell_centers.mean(axis=0)
+    basis = bc.full_basis() if hasattr(bc, "full_basis") else np.tile(np.eye(2), (g.num_faces, 1, 1))
+
+    def modes(x: np.ndarray) -> np.ndarray:  # (n, 3, 2): value of each mode at x
+        r = x - xc
+        m = np.zeros((x.shape[0], 3, 2))
+        m[:, 0, 0] = 1.0
+        m[:, 1, 1] = 1.0
+        m[:, 2, 0], m[:, 2, 1] = -r[:, 1], r[:, 0]
+        return m
+
+    f = np.flatnonzero(outer)
+    vals = np.einsum("fkd,fjd->fjk", basis[f], modes(g.face_centers[f]))  # (nf, 3, 2): comp k
+    dmask = bc.dirichlet[f]  # (nf, 2)
+    rows = np.transpose(vals, (0, 2, 1))[dmask]  # (ndir, 3)
+    if rows.shape[0]:
+        scale = np.abs(rows).max()
+        _, s, vt = np.linalg.svd(rows / scale, full_matrices=True)
+        rank = int(np.sum(s > tol))
+        free = vt[rank:]
+    else:
+        free = np.eye(3)
+    if free.shape[0] == 0:
+        return None
+    touching = np.unique(mdg.cell_block[g.face_cells[f, 0]])
+    cells = np.flatnonzero(np.isin(mdg.cell_block, touching))
+    mc = modes(g.cell_centers[cells])  # (n, 3, 2)
+    w = g.cell_volumes[cells][:, None, None] * np.einsum("kj,njd->nkd", free, mc)  # (n, k, 2)
+    k = free.shape[0]
+    r = np.repeat(np.arange(k)[None, :, None], cells.size, 0)
+    c = 2 * cells[:, None, None] + np.arange(2)[None, None, :]
+    r, c = np.broadcast_arrays(r, c)
+    scale = 1.0 / g.cell_volumes[cells].sum() / max(np.ptp(g.nodes, axis=0).max(), 1e-300)
+    return sps.csr_matrix((w.ravel() * scale, (r.ravel(), c.ravel())), shape=(k, 2 * g.num_cells))
+
+
+def floating_blocks(mdg: MixedDimensionalGrid) -> np.ndarray:
+    """Ids of matrix blocks (``mdg.cell_block``) that touch no outer boundary face."""
+    g = mdg.matrix
+    outer = (mdg.face_side >= 0) & (mdg.face_side < FRACTURE_WALL)
+    touching = np.unique(mdg.cell_block[g.face_cells[outer, 0]])
+    return np.setdiff1d(np.arange(mdg.num_blocks), touching)
+
+
+def face_tractions(ops: MechanicsOperators, u: AdArray, u_m: AdArray, bc_values: np.ndarray,
+                   pressure_force: AdArray | None = None) -> AdArray:
+    """T = S u + B (g + Pi u_m) (+ the Biot pressure force), 2Nf rows (N/m)."""
+    t = ops.disc.stress @ u + ops.disc.bound_stress @ (ops.mortar_to_faces @ u_m + bc_values)
+    return t if pressure_force is None else t + pressure_force
+
+
+def momentum_balance(ops: MechanicsOperators, traction: AdArray, body_force: np.ndarray | AdArray | None,
+                     t_char: float, multipliers: AdArray | None = None) -> AdArray:
+    """div T + b |K| (+ C^T mu) = 0 per cell and component (eq. (4g)), nondimensional.
+
+    ``body_force`` is the cell-integrated force (2Nc,) in N/m (e.g. rho_b g |K|).
+    """
+    r = ops.div @ traction
+    if body_force is not None:
+        r = r + body_force
+    if multipliers is not None:
+        r = r + ops.rigid.T.tocsr() @ multipliers * t_char
+    return r.scale(ops.momentum_scale / t_char)
+
+
+def interface_force_balance(ops: MechanicsOperators, traction: AdArray, lam: AdArray | None,
+                            t_char: float, p_f: AdArray | np.ndarray | None = None) -> AdArray:
+    """T_wall + s|m| t_char R^T lambda - s|m| p_f n = 0 per interface cell (eq. (4h))."""
+    r = ops.wall_traction @ traction
+    if lam is not None:
+        r = r - ops.contact_to_mortar @ lam * t_char
+    if p_f is not None:
+        r = r + ops.pressure_to_mortar @ p_f
+    return r.scale(ops.force_scale / t_char)
+
+
+def rigid_constraints(ops: MechanicsOperators, u: AdArray) -> AdArray:
+    """C u = 0: the free rigid modes of the cell displacements vanish (scaled per metre)."""
+    return ops.rigid @ u
+
+
+def traction_load(mdg: MixedDimensionalGrid, stress: np.ndarray, faces: np.ndarray) -> np.ndarray:
+    """Neumann data (Nf, 2) for a cell-independent stress ``(sxx, syy, sxy)`` on ``faces``:
+    the force sigma . n |f| on each face, in global components."""
+    g = mdg.matrix
+    sxx, syy, sxy = stress
+    n = g.face_normals[faces]
+    out = np.zeros((g.num_faces, 2))
+    out[faces, 0] = sxx * n[:, 0] + sxy * n[:, 1]
+    out[faces, 1] = sxy * n[:, 0] + syy * n[:, 1]
+    return out
+
+
+__all__ = ["MechanicsOperators", "MechanicsSetupError", "build_mechanics_operators", "mechanics_bc",
+           "rigid_mode_constraints", "floating_blocks", "face_tractions", "momentum_balance",
+           "interface_force_balance", "rigid_constraints", "traction_load", "normal_tangent_basis"]
