@@ -46,3 +46,24 @@ def assert_jacobian(fun: Callable[[dict[str, AdArray]], AdArray], values: Mappin
         r, c = np.unravel_index(np.argmax(diff - bound), diff.shape)
         raise AssertionError(f"Jacobian mismatch at row {r}, column {c}: AD {jac[r, c]!r} vs FD {fd[r, c]!r}")
     return float(diff.max()) if diff.size else 0.0
+
+
+def assert_system_jacobian(fun: Callable[[np.ndarray], tuple[np.ndarray, "object"]], x: np.ndarray,
+                           rtol: float = 1e-6, atol: float = 1e-8, eps: float = 1e-7) -> float:
+    """Like :func:`assert_jacobian` for an assembled system ``fun(x) -> (residual, sparse J)``."""
+    x = np.asarray(x, dtype=float)
+    r0, jac = fun(x)
+    jac = jac.toarray() if hasattr(jac, "toarray") else np.asarray(jac)
+    fd = np.empty_like(jac)
+    for i in range(x.size):
+        h = eps * max(1.0, abs(x[i]))
+        xp, xm = x.copy(), x.copy()
+        xp[i] += h
+        xm[i] -= h
+        fd[:, i] = (fun(xp)[0] - fun(xm)[0]) / (2 * h)
+    diff = np.abs(jac - fd)
+    bound = atol + rtol * np.maximum(np.abs(jac), np.abs(fd))
+    if np.any(diff > bound):
+        r, c = np.unravel_index(np.argmax(diff - bound), diff.shape)
+        raise AssertionError(f"Jacobian mismatch at row {r}, column {c}: AD {jac[r, c]!r} vs FD {fd[r, c]!r}")
+    return float(diff.max()) if diff.size else 0.0
