@@ -7,4 +7,6 @@ nav:
   - Network cleaning: cleaning.md
   - Grids: grids.md
   - Flow discretization: flow_discretization.md
+  - Fracture flow: fracture_flow.md
   - Mechanics discretization: mechanics_discretization.md
+  - Contact mechanics: contact_mechanics.md

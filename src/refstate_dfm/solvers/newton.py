@@ -95,11 +95,13 @@ def newton(
     state: Callable[[np.ndarray], np.ndarray] | None = None,
     describe: Callable[[np.ndarray], str] | None = None,
     describe_unknowns: Callable[[np.ndarray], str] | None = None,
+    solver: DirectSolver | None = None,
 ) -> NewtonResult:
     """Solve ``F(x) = 0`` from ``x0``; raise :class:`NewtonError` explaining any failure.
 
     ``describe(rows)`` / ``describe_unknowns(cols)`` turn equation and unknown indices into names
-    (e.g. "momentum[cell 17, component 0]") for error messages.
+    (e.g. "momentum[cell 17, component 0]") for error messages. ``solver`` reuses a
+    :class:`DirectSolver` across Newton solves (a pardiso handle is costly to create).
     """
     name = describe or (lambda idx: f"indices {np.asarray(idx)[:10].tolist()}")
     name_cols = describe_unknowns or name
@@ -116,7 +118,7 @@ def newton(
         result.converged = True
         return result
     flips: dict[int, int] = {}
-    solver = DirectSolver(options.linear_solver)
+    solver = solver if solver is not None else DirectSolver(options.linear_solver)
     for it in range(1, options.max_iterations + 1):
         t1 = time.perf_counter()
         try:

@@ -1,0 +1,109 @@
+"""Fluid laws: density, mobility and the pressure potential (paper eq. (3e), DESIGN §1).
+
+Functions accept AdArrays or numpy arrays/floats and return the same kind. The density law is
+written around a *laboratory* reference pressure ``p_ref`` with density ``rho_ref``; it does not
+depend on the in-situ reference pressure p0 (paper, after eq. (3e)).
+
+The pressure potential ψ(p) = ∫_{p_ref}^p dp'/ρ(p') turns the Darcy driving force into a
+gradient of one scalar field, ∇p − ρ g = ρ ∇(ψ − g·x). For the exponential law
+
+    ψ(p) = (1 − exp(−c (p − p_ref))) / (c ρ_ref),     ψ → (p − p_ref)/ρ_ref as c → 0,
+
+and hydrostatic equilibrium is exactly ψ(p) − g·x = const. The flow discretization uses this to
+make the discrete hydrostatic state carry zero flux also for a compressible fluid
+(:mod:`refstate_dfm.equations.flow`, ``docs/fracture_flow.md``).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..ad import AdArray
+
+
+def _is_ad(x) -> bool:
+    return isinstance(x, AdArray)
+
+
+def density(p, rho_ref: float, compressibility: float, p_ref: float):
+    """Fluid density ρ = ρ_ref exp(c (p − p_ref)) (eq. (3e)); ``p_ref`` is independent of p0."""
+    c = float(compressibility)
+    if _is_ad(p):
+        e = rho_ref * np.exp(c * (p.val - p_ref))
+        return p.apply(e, c * e)
+    return rho_ref * np.exp(c * (np.asarray(p, dtype=float) - p_ref))
+
+
+def mobility(rho, viscosity: float):
+    """Mass mobility ρ / μ_f (upwinded onto faces by the flow equations)."""
+    return rho * (1.0 / float(viscosity))
+
+
+def pressure_potential(p, rho_ref: float, compressibility: float, p_ref: float):
+    """ψ(p) = ∫_{p_ref}^p dp'/ρ(p') (exact for eq. (3e)); dψ/dp = 1/ρ(p)."""
+    c = float(compressibility)
+    pv = p.val if _is_ad(p) else np.asarray(p, dtype=float)
+    s = pv - p_ref
+    if c == 0.0:
+        val, der = s / rho_ref, np.full_like(s, 1.0 / rho_ref)
+    else:
+        val = -np.expm1(-c * s) / (c * rho_ref)
+        der = np.exp(-c * s) / rho_ref
+    return p.apply(val, der) if _is_ad(p) else val
+
+
+def pressure_from_potential(psi, rho_ref: float, compressibility: float, p_ref: float):
+    """Inverse of :func:`pressure_potential`: p = p_ref − log(1 − c ρ_ref ψ)/c; dp/dψ = ρ(p).
+
+    Raises ``ValueError`` where ψ ≥ 1/(c ρ_ref) (no pressure has that potential).
+    """
+    c = float(compressibility)
+    sv = psi.val if _is_ad(psi) else np.asarray(psi, dtype=float)
+    if c == 0.0:
+        val, der = p_ref + rho_ref * sv, np.full_like(sv, float(rho_ref))
+    else:
+        arg = -c * rho_ref * sv
+        if np.any(arg <= -1.0):
+            raise ValueError("pressure potential beyond 1/(c rho_ref): no finite pressure has it")
+        val = p_ref - np.log1p(arg) / c
+        der = rho_ref / (1.0 + arg)
+    return psi.apply(val, der) if _is_ad(psi) else val
+
+
+@dataclass(frozen=True)
+class Fluid:
+    """A single-phase fluid: reference density at ``pressure_ref``, compressibility, viscosity."""
+
+    density_ref: float = 1000.0
+    compressibility: float = 0.0
+    pressure_ref: float = 0.0
+    viscosity: float = 1e-3
+
+    def __post_init__(self) -> None:
+        if not (self.density_ref > 0 and self.viscosity > 0 and self.compressibility >= 0):
+            raise ValueError(f"invalid fluid {self}: density and viscosity must be positive, "
+                             "compressibility non-negative")
+
+    def density(self, p):
+        return density(p, self.density_ref, self.compressibility, self.pressure_ref)
+
+    def mobility(self, p):
+        return mobility(self.density(p), self.viscosity)
+
+    def potential(self, p):
+        return pressure_potential(p, self.density_ref, self.compressibility, self.pressure_ref)
+
+    def pressure(self, psi):
+        return pressure_from_potential(psi, self.density_ref, self.compressibility, self.pressure_ref)
+
+
+def hydrostatic_pressure(points: np.ndarray, fluid: Fluid, gravity, datum_point, datum_pressure: float) -> np.ndarray:
+    """Exact hydrostatic pressure ∇p = ρ(p) g through ``datum_pressure`` at ``datum_point``.
+
+    ψ(p(x)) = ψ(p_datum) + g·(x − x_datum); ``gravity`` is the vector g (e.g. (0, −9.81)).
+    """
+    x = np.asarray(points, dtype=float).reshape(-1, 2)
+    g = np.asarray(gravity, dtype=float).reshape(2)
+    psi = fluid.potential(float(datum_pressure)) + (x - np.asarray(datum_point, dtype=float)) @ g
+    return fluid.pressure(psi)

@@ -1,0 +1,396 @@
+"""Mixed-dimensional single-phase flow: mass balances and the interface flux law (eqs. (4a)–(4d)).
+
+Pure residual functions over AdArrays (or numpy arrays), evaluated on operators built once by
+:func:`build_flow_operators`. Unknowns: matrix pressure ``p`` (Nc), fracture pressure ``p_f``
+(Nfc), interface flux ``v_m`` (Nm; volumetric Darcy flux from the matrix into the fracture,
+integrated over the mortar cell, no mobility). Residuals are in kg/s (mass balances) and m²/s
+per unit depth times permeability units (interface law, the same units as ``v_m``).
+
+Fluxes, signs and upwinding
+---------------------------
+* Matrix Darcy flux ``q`` (Nf): face-integrated, along ``grid.face_normals`` (outward on
+  boundary faces). Wall faces (fracture walls) are Neumann faces whose data is ``v_m``, so on a
+  wall face ``q = v_m`` exactly; outer Neumann faces carry their data exactly.
+* Fracture Darcy flux (per fracture face, :mod:`refstate_dfm.discretization.fracture_flow`):
+  TPFA with transmissivity ``a_hydr · κ_f = a³/12`` per unit depth, harmonic between two cells,
+  star–delta at intersections, optional Dirichlet ends on the outer boundary.
+* Mass fluxes are ``(ρ/μ)_upw · q`` with :func:`upwind`: the mobility of the upstream side by
+  the sign of the current Darcy flux. Interior faces: the two cells. Dirichlet faces (matrix
+  and fracture ends): the cell on outflow, ``ρ(p_D)/μ`` on inflow. Outer Neumann faces: always
+  the adjacent cell. Interface: the matrix cell if ``v_m ≥ 0``, else the fracture cell. The
+  interface mass flux is computed once (:func:`interface_mass_flux`) and enters the matrix
+  balance (through the wall face) and the fracture balance (sum over both sides) as the same
+  numbers, so the exchange conserves mass exactly.
+
+Gravity (decision, see ``docs/fracture_flow.md``)
+-------------------------------------------------
+``gravity_form="potential"`` (default): the Darcy law is written with the pressure potential
+ψ(p) = ∫ dp/ρ (:func:`refstate_dfm.constitutive.fluid.pressure_potential`),
+``−K(∇p − ρ g) = ρ · (−K ∇(ψ − g·x))``. The MPFA/TPFA operators are applied to ψ with the
+*constant* vector source ``g``, and ``q = ρ_face · w`` with ``ρ_face`` the arithmetic mean of the
+two cell densities (cell and boundary density on Dirichlet faces). On Neumann faces the data
+``q_N`` enters the operators as ``q_N / ρ(p_K)`` (adjacent cell) and ``q = q_N`` exactly. The
+trace is ``tr p = ψ⁻¹(tr ψ)``. Hydrostatic equilibrium ``ψ(p) − g·x = const`` is a piecewise-
+linear ψ, reproduced exactly by MPFA and TPFA, so the discrete hydrostatic state has zero flux
+to round-off for compressible fluids too. For an incompressible fluid ψ = (p − p_ref)/ρ_ref and
+the scheme is exactly ``q = flux @ p + bound_flux @ data + vector_source @ (ρ g)``.
+
+``gravity_form="cell"``: the literal form ``q = flux @ p + bound_flux @ data + vector_source @ f``
+with ``f = ρ(p_K) g`` per cell (fracture: ``Φ_e = p + ρ_c g·(x_node − x_c)``). Exact hydrostatic
+balance only for piecewise-constant density; with a compressible fluid the hydrostatic state
+carries spurious fluxes of relative size ~ c ρ g h (measured in ``tests/test_fracture_flow.py``).
+
+Interface flux law (eq. (4d)): ``v_m − |m| κ⊥ (2/a_hydr)(tr p − p_f) = 0`` *without* a gravity
+term. In the discrete geometry the wall face and the fracture centre line coincide (the wall
+face centre *is* the fracture cell centre), so hydrostatic equilibrium means ``tr p = p_f`` and
+``v_m = 0`` to round-off. PorePy's ``+ ρ g·n`` term accounts for the half-aperture offset
+between wall and centre line; here it would drive a spurious flux ``|m| κ⊥ ρ g·n`` through the
+fracture in opposite directions on the two sides (a hydrostatic change of ``ρ g a/2`` ≈ 0.5 Pa
+for a = 0.1 mm is far below the model's resolution anyway).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.sparse as sps
+
+from ..ad import AdArray
+from ..constitutive.fluid import Fluid
+from ..constitutive.fracture import permeability_cubic
+from ..discretization.bc import ScalarBC
+from ..discretization.errors import BoundaryConditionError
+from ..discretization.fracture_flow import (FractureFlowGeometry, face_fluxes, fracture_flow_geometry)
+from ..discretization.mpfa import FlowDiscretization, mpfa
+from ..discretization.tpfa import tpfa
+from ..grids.mdgrid import MixedDimensionalGrid
+
+GRAVITY_FORMS = ("potential", "cell")
+
+
+def _sel(rows: np.ndarray, cols: np.ndarray, nrows: int, ncols: int, vals=None) -> sps.csr_matrix:
+    v = np.ones(rows.size) if vals is None else np.broadcast_to(np.asarray(vals, dtype=float), rows.shape)
+    m = sps.csr_matrix((v, (rows, cols)), shape=(nrows, ncols))
+    m.sum_duplicates()
+    return m
+
+
+# ---------------------------------------------------------------------------- operators
+@dataclass(frozen=True, eq=False)
+class FlowOperators:
+    """Everything the flow residuals need, built once per grid by :func:`build_flow_operators`.
+
+    Matrix: ``discretization`` (MPFA or TPFA on the split grid, wall faces Neumann), the
+    boundary condition ``bc`` actually used, masks ``wall``, ``dirichlet`` (outer Dirichlet),
+    ``neumann`` (outer Neumann), ``div`` (cells x faces). Fracture: ``fracture`` (TPFA geometry),
+    default Dirichlet pressures ``fracture_bc_values`` at ``fracture.dirichlet_nodes``.
+    Interface: 0/1 projections. Precomputed products keep residual evaluation to a few sparse
+    products: ``face_first/second_cell`` select the cells of each face (second: interior faces
+    only), ``face_mean`` averages them (Dirichlet faces: half the cell), ``trace_*`` map to the
+    wall-face traces per mortar cell, ``flux_gravity``/``trace_gravity`` are the vector-source
+    parts (a vector for the potential form, a matrix acting on the cell density for the cell form).
+    """
+
+    mdg: MixedDimensionalGrid
+    discretization: FlowDiscretization
+    bc: ScalarBC
+    gravity: np.ndarray
+    gravity_form: str
+    fracture: FractureFlowGeometry
+    fracture_bc_values: np.ndarray
+    div: sps.csr_matrix
+    wall: np.ndarray
+    dirichlet: np.ndarray
+    neumann: np.ndarray
+    mortar_to_matrix: sps.csr_matrix
+    mortar_to_fracture: sps.csr_matrix
+    fracture_to_mortar: sps.csr_matrix
+    mortar_matrix_cell: sps.csr_matrix  # (Nm, Nc)
+    face_first_cell: sps.csr_matrix  # (Nf, Nc)
+    face_second_cell: sps.csr_matrix  # (Nf, Nc), interior rows only
+    face_mean: sps.csr_matrix  # (Nf, Nc)
+    trace_cell: sps.csr_matrix  # (Nm, Nc)
+    trace_face: sps.csr_matrix  # (Nm, Nf)
+    flux_gravity: np.ndarray | sps.csr_matrix
+    trace_gravity: np.ndarray | sps.csr_matrix
+
+    @property
+    def num_cells(self) -> int:
+        return self.mdg.matrix.num_cells
+
+    @property
+    def num_fracture_cells(self) -> int:
+        return self.mdg.fracture.num_cells
+
+    @property
+    def num_mortar_cells(self) -> int:
+        return self.mdg.interface.num_cells
+
+    def bc_values(self, bc_values: np.ndarray | None = None) -> np.ndarray:
+        """Outer boundary data (Nf): the default or ``bc_values``; wall entries are zeroed."""
+        v = self.bc.values if bc_values is None else np.asarray(bc_values, dtype=float)
+        if v.shape != (self.mdg.matrix.num_faces,):
+            raise BoundaryConditionError(f"bc_values must have shape ({self.mdg.matrix.num_faces},), got {v.shape}")
+        return np.where(self.wall, 0.0, v)
+
+    def fracture_values(self, values: np.ndarray | None = None) -> np.ndarray:
+        v = self.fracture_bc_values if values is None else np.asarray(values, dtype=float).ravel()
+        if v.shape != self.fracture.dirichlet_nodes.shape:
+            raise BoundaryConditionError(
+                f"fracture boundary values must have {self.fracture.dirichlet_nodes.size} entries, got {v.shape}")
+        return v
+
+
+def build_flow_operators(mdg: MixedDimensionalGrid, K, bc: ScalarBC, method: str = "mpfa", *,
+                         gravity=(0.0, 0.0), gravity_form: str = "potential",
+                         fracture_dirichlet=None, fracture_bc_values=None,
+                         eta: float = 1.0 / 3.0) -> FlowOperators:
+    """Discretize the flow operators of ``mdg`` once.
+
+    ``K``: matrix permeability (any form :func:`~refstate_dfm.discretization.mpfa.mpfa`
+    accepts). ``bc``: boundary types/data on the outer faces of ``mdg.matrix``; wall entries are
+    ignored (walls are always Neumann with data ``v_m``). ``method``: ``"mpfa"`` or ``"tpfa"``.
+    ``gravity``: the vector g (e.g. ``(0, -9.81)``). ``gravity_form``: ``"potential"`` or
+    ``"cell"`` (module docstring). ``fracture_dirichlet``: ``None`` (fracture ends on the boundary
+    are closed), ``"boundary"`` (every fracture node on the outer boundary), ``"matching"``
+    (fracture nodes on the boundary that touch an outer Dirichlet face), or node ids / a mask;
+    ``fracture_bc_values`` their default pressures.
+    """
+    if gravity_form not in GRAVITY_FORMS:
+        raise ValueError(f"gravity_form must be one of {GRAVITY_FORMS}, got {gravity_form!r}")
+    g = mdg.matrix
+    nc, nf = g.num_cells, g.num_faces
+    itf = mdg.interface
+    nm = itf.num_cells
+    wall = np.zeros(nf, dtype=bool)
+    wall[itf.matrix_face] = True
+    bnd = g.boundary_faces
+    outer = bnd & ~wall
+    if bc.num_faces != nf:
+        raise BoundaryConditionError(f"boundary condition has {bc.num_faces} faces but the grid has {nf}")
+    dmask = np.asarray(bc.dirichlet) & outer
+    nmask = None if bc.neumann is None else (np.asarray(bc.neumann) & outer) | wall
+    used = ScalarBC(dirichlet=dmask, neumann=nmask, values=np.where(wall, 0.0, bc.values))
+    dirichlet, neumann_all = used.face_types(g)
+    neumann = neumann_all & ~wall
+    if method == "mpfa":
+        disc = mpfa(g, K, used, eta=eta, vector_source=True)
+    elif method == "tpfa":
+        disc = tpfa(g, K, used, vector_source=True)
+    else:
+        raise ValueError(f"method must be 'mpfa' or 'tpfa', got {method!r}")
+
+    # fracture Dirichlet nodes
+    fr = mdg.fracture
+    if isinstance(fracture_dirichlet, str):
+        if fracture_dirichlet == "boundary":
+            fd = fr.on_boundary.copy()
+        elif fracture_dirichlet == "matching":
+            parents = np.zeros(mdg.node_parent.max() + 1 if mdg.node_parent.size else 0, dtype=bool)
+            parents[mdg.node_parent[g.face_nodes[dirichlet].ravel()]] = True
+            fd = fr.on_boundary & parents[fr.mesh_node] if parents.size else np.zeros_like(fr.on_boundary)
+        else:
+            raise ValueError(f"fracture_dirichlet must be None, 'boundary', 'matching', ids or a mask, "
+                             f"got {fracture_dirichlet!r}")
+    else:
+        fd = fracture_dirichlet
+    geom = fracture_flow_geometry(fr, fd)
+    nd = geom.dirichlet_nodes.size
+    fvals = np.zeros(nd) if fracture_bc_values is None else \
+        np.broadcast_to(np.asarray(fracture_bc_values, dtype=float), (nd,)).copy()
+
+    fc = g.face_cells
+    faces = np.arange(nf)
+    inner = fc[:, 1] >= 0
+    first = _sel(faces, fc[:, 0], nf, nc)
+    second = _sel(faces[inner], fc[inner, 1], nf, nc)
+    mean = _sel(np.concatenate([faces, faces[inner]]), np.concatenate([fc[:, 0], fc[inner, 1]]), nf, nc, 0.5)
+    gvec = np.asarray(gravity, dtype=float).reshape(2)
+    m2f = itf.matrix_to_mortar()
+    trace_cell = (m2f @ disc.bound_pressure_cell).tocsr()
+    trace_face = (m2f @ disc.bound_pressure_face).tocsr()
+    if gravity_form == "potential":
+        gtile = np.tile(gvec, nc)
+        flux_gravity = disc.vector_source @ gtile
+        trace_gravity = m2f @ (disc.bound_pressure_vector_source @ gtile)
+    else:
+        expand = sps.kron(sps.eye(nc), sps.csr_matrix(gvec.reshape(2, 1)), format="csr")  # (2Nc, Nc)
+        flux_gravity = (disc.vector_source @ expand).tocsr()
+        trace_gravity = (m2f @ disc.bound_pressure_vector_source @ expand).tocsr()
+    return FlowOperators(
+        mdg=mdg, discretization=disc, bc=used, gravity=gvec, gravity_form=gravity_form,
+        fracture=geom, fracture_bc_values=fvals, div=g.divergence(), wall=wall,
+        dirichlet=dirichlet, neumann=neumann, mortar_to_matrix=itf.mortar_to_matrix(),
+        mortar_to_fracture=itf.mortar_to_fracture(), fracture_to_mortar=itf.fracture_to_mortar(),
+        mortar_matrix_cell=_sel(np.arange(nm), itf.matrix_cell, nm, nc),
+        face_first_cell=first, face_second_cell=second, face_mean=mean,
+        trace_cell=trace_cell, trace_face=trace_face, flux_gravity=flux_gravity,
+        trace_gravity=trace_gravity)
+
+
+# ---------------------------------------------------------------------------- helpers
+def upwind(flux, mobility_pos, mobility_neg):
+    """Upstream mobility per face: ``mobility_pos`` where the Darcy flux is ≥ 0, else ``mobility_neg``.
+
+    ``flux`` is the current Darcy flux (its value decides, no derivative is taken through the
+    sign). Tie branch: ``flux == 0`` takes ``mobility_pos`` (the side the face normal points out
+    of); the mass flux is then 0 either way and its derivative is ``mobility_pos · dq``.
+    """
+    q = flux.val if isinstance(flux, AdArray) else np.asarray(flux, dtype=float)
+    m = (q >= 0).astype(float)
+    return mobility_pos * m + mobility_neg * (1.0 - m)
+
+
+def _density_face_dirichlet(ops: FlowOperators, fluid: Fluid, values: np.ndarray) -> np.ndarray:
+    """ρ(p_D)/2 on Dirichlet faces (the boundary half of the face-mean density), else 0."""
+    return np.where(ops.dirichlet, 0.5 * fluid.density(np.where(ops.dirichlet, values, fluid.pressure_ref)), 0.0)
+
+
+def _matrix_potential_data(ops: FlowOperators, fluid: Fluid, p, v_m, bc_values):
+    """(argument, rho, face data of the operators, Neumann volumetric data) for the matrix.
+
+    Potential form: argument ψ(p), data ψ(p_D) on Dirichlet faces and q_N/ρ(p_K) on Neumann
+    faces. Cell form: argument p, data p_D and q_N. The Neumann volumetric data is
+    ``q_N`` on outer Neumann faces plus ``v_m`` on walls.
+    """
+    vals = ops.bc_values(bc_values)
+    qn = ops.mortar_to_matrix @ v_m + np.where(ops.neumann, vals, 0.0)
+    rho = fluid.density(p)
+    if ops.gravity_form == "potential":
+        arg = fluid.potential(p)
+        ddata = np.where(ops.dirichlet, fluid.potential(np.where(ops.dirichlet, vals, fluid.pressure_ref)), 0.0)
+        data = qn / (ops.face_first_cell @ rho) + ddata
+    else:
+        arg = p
+        data = qn + np.where(ops.dirichlet, vals, 0.0)
+    return arg, rho, data, qn
+
+
+def matrix_darcy_flux(ops: FlowOperators, fluid: Fluid, p, v_m, *, bc_values=None):
+    """Volumetric matrix Darcy flux q (Nf) = −∫ K(∇p − ρ g)·n (eq. (4a) flux); ``q = v_m`` on walls."""
+    arg, rho, data, qn = _matrix_potential_data(ops, fluid, p, v_m, bc_values)
+    d = ops.discretization
+    w = d.flux @ arg + d.bound_flux @ data
+    if ops.gravity_form == "potential":
+        w = w + ops.flux_gravity
+        bvals = ops.bc_values(bc_values)
+        rho_face = ops.face_mean @ rho + _density_face_dirichlet(ops, fluid, bvals)
+        w = rho_face * w
+    else:
+        w = w + ops.flux_gravity @ rho
+    keep = (~(ops.neumann | ops.wall)).astype(float)
+    return w * keep + qn
+
+
+def matrix_pressure_trace(ops: FlowOperators, fluid: Fluid, p, v_m, *, bc_values=None):
+    """Matrix pressure reconstructed on the wall face of every mortar cell (Nm), by MPFA/TPFA."""
+    arg, rho, data, _ = _matrix_potential_data(ops, fluid, p, v_m, bc_values)
+    tr = ops.trace_cell @ arg + ops.trace_face @ data
+    if ops.gravity_form == "potential":
+        return fluid.pressure(tr + ops.trace_gravity)
+    return tr + ops.trace_gravity @ rho
+
+
+def fracture_transmissivity(a_hydr):
+    """Tangential transmissivity per unit depth a_hydr · κ_f = a_hydr³/12 (eqs. (2d), (4b))."""
+    return a_hydr * permeability_cubic(a_hydr)
+
+
+def fracture_darcy_flux(ops: FlowOperators, fluid: Fluid, p_f, transmissivity, *, fracture_bc_values=None):
+    """Volumetric fracture fluxes per fracture face (pairs, then Dirichlet ends), no mobility."""
+    geom = ops.fracture
+    pb = ops.fracture_values(fracture_bc_values)
+    if ops.gravity_form == "potential":
+        w = face_fluxes(geom, transmissivity, fluid.potential(p_f), gravity=ops.gravity,
+                        boundary_pressure=fluid.potential(pb))
+        rho = fluid.density(p_f)
+        rho_b = fluid.density(pb)
+        rho_face = (geom.face_first_cell @ rho + geom.face_second_cell @ rho
+                    + geom.face_dirichlet_value @ rho_b) * 0.5
+        return rho_face * w
+    return face_fluxes(geom, transmissivity, p_f, gravity=ops.gravity, density=fluid.density(p_f),
+                       boundary_pressure=pb)
+
+
+# ---------------------------------------------------------------------------- mass fluxes
+def interface_mass_flux(ops: FlowOperators, fluid: Fluid, v_m, p, p_f):
+    """Upwinded (ρ/μ) v_m per mortar cell: matrix cell if v_m ≥ 0, else fracture cell."""
+    lam_m = ops.mortar_matrix_cell @ fluid.mobility(p)
+    lam_f = ops.fracture_to_mortar @ fluid.mobility(p_f)
+    return upwind(v_m, lam_m, lam_f) * v_m
+
+
+def matrix_mass_flux(ops: FlowOperators, fluid: Fluid, p, v_m, p_f, *, bc_values=None):
+    """Mass flux (Nf, kg/s): upwinded (ρ/μ) q on outer/interior faces, interface mass flux on walls."""
+    q = matrix_darcy_flux(ops, fluid, p, v_m, bc_values=bc_values)
+    lam = fluid.mobility(p)
+    vals = ops.bc_values(bc_values)
+    lam_d = np.where(ops.dirichlet, fluid.mobility(np.where(ops.dirichlet, vals, fluid.pressure_ref)), 0.0)
+    lam_pos = ops.face_first_cell @ lam
+    lam_neg = ops.face_second_cell @ lam + lam_d + lam_pos * ops.neumann.astype(float)
+    nonwall = (~ops.wall).astype(float)
+    F = (upwind(q, lam_pos, lam_neg) * q) * nonwall
+    return F + ops.mortar_to_matrix @ interface_mass_flux(ops, fluid, v_m, p, p_f)
+
+
+def fracture_mass_flux(ops: FlowOperators, fluid: Fluid, p_f, transmissivity, *, fracture_bc_values=None):
+    """Mass flux per fracture face (kg/s): upwinded (ρ/μ) times the fracture Darcy flux."""
+    geom = ops.fracture
+    q = fracture_darcy_flux(ops, fluid, p_f, transmissivity, fracture_bc_values=fracture_bc_values)
+    lam = fluid.mobility(p_f)
+    lam_b = fluid.mobility(ops.fracture_values(fracture_bc_values))
+    lam_pos = geom.face_first_cell @ lam
+    lam_neg = geom.face_second_cell @ lam + geom.face_dirichlet_value @ lam_b
+    return upwind(q, lam_pos, lam_neg) * q
+
+
+# ---------------------------------------------------------------------------- residuals
+def matrix_mass(ops: FlowOperators, fluid: Fluid, p, p_prev, v_m, p_f, porosity, porosity_prev, dt: float,
+                *, bc_values=None, source=None):
+    """Matrix mass balance per cell (eq. (4a)), implicit Euler, kg/s:
+
+    ([ρ(p) φ |K|] − [ρ(p_prev) φ_prev |K|]) / Δt + div((ρ/μ)_upw q) − h = 0,
+
+    ``q`` the MPFA/TPFA Darcy flux with gravity, walls as Neumann faces carrying ``v_m``;
+    ``porosity`` is computed by the caller (AdArray or array); ``source`` h in kg/s per cell;
+    ``dt = inf`` gives the steady balance.
+    """
+    vol = ops.mdg.matrix.cell_volumes
+    acc = (fluid.density(p) * porosity * vol - fluid.density(p_prev) * porosity_prev * vol) * (1.0 / dt)
+    r = acc + ops.div @ matrix_mass_flux(ops, fluid, p, v_m, p_f, bc_values=bc_values)
+    return r if source is None else r - np.asarray(source, dtype=float)
+
+
+def fracture_mass(ops: FlowOperators, fluid: Fluid, p_f, p_f_prev, a_hydr, a_hydr_prev, v_m, p, dt: float,
+                  *, transmissivity=None, fracture_bc_values=None, source=None):
+    """Fracture mass balance per fracture cell (eq. (4b)), implicit Euler, kg/s:
+
+    ([ρ a_hydr |cell|] − [·]_prev) / Δt + div_f((ρ/μ)_upw q_f) − Σ_sides (ρ/μ)_upw v_m − h_f = 0,
+
+    ``q_f`` the fracture TPFA flux with transmissivity ``a_hydr³/12`` (or ``transmissivity``),
+    the interface term summed over both sides of each fracture cell.
+    """
+    geom = ops.fracture
+    length = ops.mdg.fracture.cell_volumes
+    T = fracture_transmissivity(a_hydr) if transmissivity is None else transmissivity
+    acc = (fluid.density(p_f) * a_hydr * length - fluid.density(p_f_prev) * a_hydr_prev * length) * (1.0 / dt)
+    F = fracture_mass_flux(ops, fluid, p_f, T, fracture_bc_values=fracture_bc_values)
+    r = acc + geom.divergence @ F - ops.mortar_to_fracture @ interface_mass_flux(ops, fluid, v_m, p, p_f)
+    return r if source is None else r - np.asarray(source, dtype=float)
+
+
+def interface_flux(ops: FlowOperators, fluid: Fluid, v_m, p, p_f, a_hydr, kappa_perp, *, bc_values=None):
+    """Interface flux law per mortar cell (eq. (4d)): v_m − |m| κ⊥ (2/a_hydr)(tr p − p_f) = 0.
+
+    ``tr p`` is the wall-face pressure reconstructed by MPFA/TPFA (with ``v_m`` as Neumann
+    data); ``a_hydr`` per fracture cell (AdArray or array), ``kappa_perp`` scalar, per fracture
+    cell or per mortar cell. No gravity term (module docstring).
+    """
+    itf = ops.mdg.interface
+    k = np.asarray(kappa_perp, dtype=float)
+    if k.ndim and k.size == ops.num_fracture_cells and k.size != itf.num_cells:
+        k = k[itf.fracture_cell]
+    coef = 2.0 * itf.cell_volumes * k
+    tr = matrix_pressure_trace(ops, fluid, p, v_m, bc_values=bc_values)
+    dp = tr - ops.fracture_to_mortar @ p_f
+    return v_m - coef * dp / (ops.fracture_to_mortar @ a_hydr)
