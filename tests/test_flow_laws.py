@@ -110,9 +110,8 @@ def test_pressure_potential(c: float) -> None:
     # small c tends to the incompressible potential
     small = Fluid(1000.0, 1e-15, 1e5, 1e-3).potential(p)
     np.testing.assert_allclose(small, (p - 1e5) / 1000.0, rtol=1e-7)
-    if c > 0:
-        with pytest.raises(ValueError):
-            pressure_from_potential(np.array([1.01 / (c * 1000.0)]), 1000.0, c, 1e5)
+    if c > 0:  # beyond the largest potential: NaN (the Newton line search then backtracks)
+        assert np.isnan(pressure_from_potential(np.array([1.01 / (c * 1000.0)]), 1000.0, c, 1e5)).all()
     assert pressure_potential(2e5, 1000.0, 0.0, 1e5) == pytest.approx(100.0)
 
 

@@ -61,7 +61,7 @@ DESIGN_DEFAULTS = {
     "initialization.improved_first_guess": True,
     "solver.newton_tolerance": 1e-10,
     "solver.max_newton_iterations": 50,
-    "solver.linear_solver": "direct",
+    "solver.linear_solver": "auto",
     "solver.characteristic_traction": 1.0e6,
     "solver.contact_constant_scale": 1.0,
     "solver.discretization": "mpfa",
@@ -180,7 +180,8 @@ def test_empty_scene_boundary_and_optional_tables():
 def test_design_scene_parses_every_key():
     s = load_scene_text(DESIGN_SCENE)
     for key, value in DESIGN_DEFAULTS.items():
-        assert get(s, key) == value, key
+        # the DESIGN example names "direct" explicitly; our default is "auto" (pardiso where installed)
+        assert get(s, key) == ("direct" if key == "solver.linear_solver" else value), key
     assert s.effects == Effects()  # all on, as written
     b = s.boundary
     assert b.left.flow == FlowBC("pressure", 1.0e6)

@@ -396,7 +396,7 @@ class Solver:
 
     newton_tolerance: float = _spec(1e-10, _number(gt=0), "-")
     max_newton_iterations: int = _spec(50, _integer(ge=1))
-    linear_solver: str = _spec("direct", _choice("direct", "pardiso"))
+    linear_solver: str = _spec("auto", _choice("auto", "direct", "pardiso"))
     characteristic_traction: float = _spec(1.0e6, _number(gt=0), "Pa")
     contact_constant_scale: float = _spec(1.0, _number(gt=0), "-")
     discretization: str = _spec("mpfa", _choice("mpfa", "tpfa"))

@@ -56,7 +56,9 @@ def pressure_potential(p, rho_ref: float, compressibility: float, p_ref: float):
 def pressure_from_potential(psi, rho_ref: float, compressibility: float, p_ref: float):
     """Inverse of :func:`pressure_potential`: p = p_ref − log(1 − c ρ_ref ψ)/c; dp/dψ = ρ(p).
 
-    Raises ``ValueError`` where ψ ≥ 1/(c ρ_ref) (no pressure has that potential).
+    Where ψ ≥ 1/(c ρ_ref) no pressure has that potential: the value is NaN there, so a
+    Newton iterate that strays there is rejected by the line search (or reported as
+    non-finite, with the cells named) instead of raising deep inside an assembly.
     """
     c = float(compressibility)
     sv = psi.val if _is_ad(psi) else np.asarray(psi, dtype=float)
@@ -64,10 +66,10 @@ def pressure_from_potential(psi, rho_ref: float, compressibility: float, p_ref: 
         val, der = p_ref + rho_ref * sv, np.full_like(sv, float(rho_ref))
     else:
         arg = -c * rho_ref * sv
-        if np.any(arg <= -1.0):
-            raise ValueError("pressure potential beyond 1/(c rho_ref): no finite pressure has it")
-        val = p_ref - np.log1p(arg) / c
-        der = rho_ref / (1.0 + arg)
+        bad = arg <= -1.0
+        safe = np.where(bad, 0.0, arg)
+        val = np.where(bad, np.nan, p_ref - np.log1p(safe) / c)
+        der = np.where(bad, np.nan, rho_ref / (1.0 + safe))
     return psi.apply(val, der) if _is_ad(psi) else val
 
 

@@ -105,22 +105,8 @@ class ContactMechanics:
             "force_balance": interface_force_balance(self.ops, t, lam, p.t_char, p_f),
         }
         if lam is not None:
-            jump = self.ops.jump @ v["u_m"]  # [u - u0] in the local frame
-            jump_t, jump_n = self._t_sel @ jump, self._n_sel @ jump
-            slip = jump_t - self._t_sel @ (self.ops.jump @ prev["u_m"])
-            lam_t, lam_n = self._t_sel @ lam, self._n_sel @ lam
-            gap = np.zeros(jump_n.val.size)
-            if p.dilation:
-                gap = af.abs(jump_t) * np.tan(p.dilation_angle)
-            a_mech = jump_n + p.reference_aperture
-            out["contact_normal"] = normal_complementarity(lam_n, a_mech, gap, p.c)
-            if not p.friction_on:
-                out["contact_tangential"] = lam_t
-            elif p.tangential_form == "return_map":
-                out["contact_tangential"] = tangential_return_map(lam_t, slip, lam_n, p.friction, p.c)
-            else:
-                out["contact_tangential"] = tangential_complementarity(lam_t, slip, lam_n, p.friction, p.c,
-                                                                       p.open_tol)
+            cn, ct = contact_equations(self.ops, p, lam, v["u_m"], prev["u_m"], self._t_sel, self._n_sel)
+            out["contact_normal"], out["contact_tangential"] = cn, ct
         if "rigid" in v:
             out["rigid"] = rigid_constraints(self.ops, v["u"])
         return out
@@ -195,6 +181,27 @@ class ContactMechanics:
 
     def split(self, x: np.ndarray) -> dict[str, np.ndarray]:
         return self.unknowns.split(x)
+
+
+def contact_equations(ops: MechanicsOperators, p: ContactParameters, lam: AdArray, du_m: AdArray,
+                      du_m_prev: np.ndarray, t_sel: sps.csr_matrix, n_sel: sps.csr_matrix
+                      ) -> tuple[AdArray, AdArray]:
+    """(C_n, C_t) per fracture cell from the total traction ``lam`` (nondimensional) and the
+    interface displacement increments over the reference ``du_m`` (and at the previous step)."""
+    jump = ops.jump @ du_m  # [u - u0] in the local frame
+    jump_t, jump_n = t_sel @ jump, n_sel @ jump
+    slip = jump_t - t_sel @ (ops.jump @ du_m_prev)
+    lam_t, lam_n = t_sel @ lam, n_sel @ lam
+    gap = af.abs(jump_t) * np.tan(p.dilation_angle) if p.dilation else np.zeros(jump_n.val.size)
+    a_mech = jump_n + p.reference_aperture
+    cn = normal_complementarity(lam_n, a_mech, gap, p.c)
+    if not p.friction_on:
+        ct = lam_t
+    elif p.tangential_form == "return_map":
+        ct = tangential_return_map(lam_t, slip, lam_n, p.friction, p.c)
+    else:
+        ct = tangential_complementarity(lam_t, slip, lam_n, p.friction, p.c, p.open_tol)
+    return cn, ct
 
 
 def _selector(n: int, k: int) -> sps.csr_matrix:

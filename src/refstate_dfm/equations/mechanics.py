@@ -112,7 +112,7 @@ def rigid_mode_constraints(mdg: MixedDimensionalGrid, bc: VectorBC, tol: float =
     """
     g = mdg.matrix
     outer = (mdg.face_side >= 0) & (mdg.face_side < FRACTURE_WALL)
-    xc = g.cell_centers.mean(axis=0)
+    xc = (g.cell_volumes[:, None] * g.cell_centers).sum(axis=0) / g.cell_volumes.sum()
     basis = bc.full_basis() if hasattr(bc, "full_basis") else np.tile(np.eye(2), (g.num_faces, 1, 1))
 
     def modes(x: np.ndarray) -> np.ndarray:  # (n, 3, 2): value of each mode at x

@@ -1,0 +1,413 @@
+"""The mixed-dimensional poromechanics model of a scene, built from the effects it names.
+
+``build(scene)`` meshes the scene, discretizes only the operators its effects use and returns a
+:class:`Model` whose residual is the paper's ``G(dX; dX_prev, X0, t)`` (eqs. (4a)–(4r)): all
+unknowns are increments ``dX`` over a :class:`ReferenceState` ``X0``, and every constitutive
+law is expanded around X0 (aperture, gap, porosity; the stress by linearity of the discrete
+operators). The same residual serves the forward model and the initializer (DESIGN §4).
+"""
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import scipy.sparse as sps
+
+from .ad import AdArray
+from .ad import functions as af
+from .constitutive.contact import contact_state
+from .constitutive.matrix import biot_modulus_inverse, drained_bulk_modulus
+from .constitutive.reference import ReferenceState
+from .discretization.biot import biot
+from .discretization.mpsa import mpsa
+from .discretization.stiffness import isotropic_stiffness
+from .equations import effects as fx
+from .equations.contact_mechanics import ContactParameters, _selector, contact_equations, default_contact_constant
+from .equations.dofs import DofMap, stack
+from .equations.flow import build_flow_operators, fracture_mass, interface_flux, matrix_darcy_flux, matrix_mass
+from .equations.loads import MechanicsLoads, flow_bc, fluid_model, hydrostatic, mechanics_loads
+from .equations.mechanics import (build_mechanics_operators, face_tractions, floating_blocks,
+                                  interface_force_balance, momentum_balance, rigid_constraints)
+from .grids.mdgrid import MixedDimensionalGrid
+from .scene import Scene
+from .solvers.linear import DirectSolver
+from .solvers.newton import NewtonOptions, NewtonResult, newton
+
+
+@dataclass(frozen=True)
+class Parameters:
+    """Physical and numerical parameters that a schedule may change between steps."""
+
+    friction: float
+    dilation_angle: float
+    residual_aperture: float
+    normal_permeability: float
+    reference_aperture: float
+    biot_alpha: float
+    porosity: float
+    t_char: float
+    c: float
+    matrix_source: np.ndarray | None = None  # kg/s per matrix cell
+    fracture_source: np.ndarray | None = None  # kg/s per fracture cell
+    decouple_flow: bool = False  # first-guess iteration: mechanics sees p, flow equations p = p_hydro
+
+    @classmethod
+    def from_scene(cls, scene: Scene) -> "Parameters":
+        r, f, s = scene.rock, scene.fracture, scene.solver
+        e = r.shear_modulus * (3 * r.lame_lambda + 2 * r.shear_modulus) / (r.lame_lambda + r.shear_modulus)
+        box = scene.domain.box
+        length = max(box[2] - box[0], box[3] - box[1])
+        return cls(friction=f.friction, dilation_angle=f.dilation_angle, residual_aperture=f.residual_aperture,
+                   normal_permeability=f.normal_permeability, reference_aperture=f.reference_aperture,
+                   biot_alpha=r.biot_alpha, porosity=r.porosity, t_char=s.characteristic_traction,
+                   c=default_contact_constant(e, length, s.characteristic_traction, s.contact_constant_scale))
+
+
+@dataclass(eq=False)
+class Model:
+    """Grid, operators and residual of a scene (see :func:`build`)."""
+
+    scene: Scene
+    mdg: MixedDimensionalGrid
+    effects: tuple[str, ...]
+    params: Parameters
+    mesh_report: object | None = None
+    timings: dict[str, float] = field(default_factory=dict)
+    operators: dict[str, object] = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        t0 = time.perf_counter()
+        sc, mdg = self.scene, self.mdg
+        g = mdg.matrix
+        self.has_fractures = mdg.fracture.num_cells > 0
+        self.mech = "mechanics" in self.effects
+        self.flow = "flow" in self.effects
+        self.contact = "contact" in self.effects
+        needed = fx.operators_needed(self.effects)
+        self.fluid = fluid_model(sc)
+        self.gravity = np.array([0.0, -sc.loads.gravity]) if "gravity" in self.effects else np.zeros(2)
+        self.mech_loads: MechanicsLoads | None = None
+        if self.mech:
+            self.mech_loads = mechanics_loads(sc, mdg)
+            stiff = isotropic_stiffness(sc.rock.shear_modulus, sc.rock.lame_lambda, g.num_cells)
+            if "biot" in needed:
+                self.operators["biot"] = biot(g, stiff, sc.rock.biot_alpha, self.mech_loads.bc)
+                disc = self.operators["biot"].mechanics
+            else:
+                disc = mpsa(g, stiff, self.mech_loads.bc)
+            self.operators["mechanics"] = build_mechanics_operators(mdg, stiff, self.mech_loads.bc, disc=disc)
+        if self.flow:
+            self.flow_bc = flow_bc(sc, mdg)
+            self.operators["flow"] = build_flow_operators(
+                mdg, sc.rock.permeability, self.flow_bc,
+                method=sc.solver.discretization, gravity=self.gravity, fracture_dirichlet="matching",
+                fracture_bc_values=None)
+            fops = self.operators["flow"]
+            nodes = fops.fracture.dirichlet_nodes
+            self.fracture_bc = hydrostatic(sc, mdg.fracture.nodes[nodes]) if nodes.size else np.zeros(0)
+        num_rigid = self.operators["mechanics"].num_rigid if self.mech else 0
+        self.unknowns, self.equations = fx.layout(self.effects, mdg, num_rigid)
+        nfc = mdg.fracture.num_cells
+        self._t_sel, self._n_sel = _selector(nfc, 0), _selector(nfc, 1)
+        k_dr = drained_bulk_modulus(sc.rock.shear_modulus, sc.rock.lame_lambda)
+        self.minv = biot_modulus_inverse(sc.rock.biot_alpha, sc.rock.porosity, k_dr) if self.mech else 0.0
+        # "auto": pypardiso where installed (large systems), else SuperLU; "direct": SuperLU
+        self.solver = DirectSolver({"direct": "scipy"}.get(sc.solver.linear_solver, sc.solver.linear_solver))
+        self.timings["discretize"] = time.perf_counter() - t0
+
+    # ------------------------------------------------------------------ references
+    def zero_reference(self) -> ReferenceState:
+        """The stress-free reference X0 = 0 with the scene's boundary data."""
+        return ReferenceState(values={n: np.zeros(s) for n, s in zip(self.unknowns.names, self.unknowns.sizes)},
+                              bc_mechanics=None if self.mech_loads is None else self.mech_loads.values.copy(),
+                              bc_flow=None if not self.flow else self.flow_bc.values.copy())
+
+    def hydrostatic_state(self) -> dict[str, np.ndarray]:
+        """Hydrostatic pressures in the matrix and fractures (for first guesses)."""
+        out = {}
+        if self.flow:
+            out["p"] = hydrostatic(self.scene, self.mdg.matrix.cell_centers)
+            if self.has_fractures:
+                out["p_f"] = hydrostatic(self.scene, self.mdg.fracture.cell_centers)
+        return out
+
+    # ------------------------------------------------------------------ residual
+    def residual(self, dx: np.ndarray, dx_prev: np.ndarray, ref: ReferenceState, dt: float,
+                 params: Parameters | None = None) -> dict[str, AdArray]:
+        """G(dX; dX_prev, X0) as named AdArray blocks (derivatives with respect to dX)."""
+        p = self.params if params is None else params
+        U = self.unknowns
+        v = U.ad_variables(dx)
+        prev = U.split(dx_prev)
+        X = {k: v[k] + ref.get(k, s) for k, s in zip(U.names, U.sizes)}
+        Xp = {k: prev[k] + ref.get(k, s) for k, s in zip(U.names, U.sizes)}
+        eqs: dict[str, AdArray] = {}
+        g = self.mdg.matrix
+        nm, nfc = self.mdg.interface.num_cells, self.mdg.fracture.num_cells
+        if self.mech:
+            ops = self.operators["mechanics"]
+            bc_u = self.mech_loads.values
+            u_m = X["u_m"] if "u_m" in X else AdArray(np.zeros(2 * nm))
+            pf = None
+            if self.flow:
+                pf = self.operators["biot"].grad_p @ X["p"]
+            t = face_tractions(ops, X["u"], u_m, bc_u, pressure_force=pf)
+            # the rigid-mode multipliers are part of the state (the reaction to the discrete torque
+            # imbalance of MPSA-W's weak symmetry); the constraints act on the increments
+            eqs["momentum"] = momentum_balance(ops, t, self.mech_loads.body_force, p.t_char, X.get("rigid"))
+            if self.has_fractures:
+                lam = X.get("lambda")
+                eqs["force_balance"] = interface_force_balance(ops, t, lam, p.t_char,
+                                                               X["p_f"] if self.flow else None)
+            if self.contact:
+                cp = self.contact_parameters(p)
+                eqs["contact_normal"], eqs["contact_tangential"] = contact_equations(
+                    ops, cp, X["lambda"], v["u_m"], prev["u_m"], self._t_sel, self._n_sel)
+            if "rigid" in v:
+                eqs["rigid"] = rigid_constraints(ops, v["u"])
+        if self.flow:
+            fops = self.operators["flow"]
+            fl = self.fluid
+            vm = X["v_m"] if "v_m" in X else AdArray(np.zeros(0))
+            pf_ = X["p_f"] if "p_f" in X else AdArray(np.zeros(0))
+            phi, phi_prev = self._porosity(v, prev, ref, p)
+            mm = matrix_mass(fops, fl, X["p"], Xp["p"], vm, pf_, phi, phi_prev, dt,
+                             bc_values=self.flow_bc.values, source=p.matrix_source)
+            if p.decouple_flow:  # first guess (paper Remark 4): p is held at p0 + 0
+                mm = v["p"].scale(np.ones(g.num_cells))
+            eqs["matrix_mass"] = mm
+            if self.has_fractures:
+                a, a_prev = self._aperture_hydr(v, prev, p)
+                fm = fracture_mass(fops, fl, X["p_f"], Xp["p_f"], a, a_prev, vm, X["p"], dt,
+                                   fracture_bc_values=self.fracture_bc, source=p.fracture_source)
+                if p.decouple_flow:
+                    fm = v["p_f"].scale(np.ones(nfc))
+                eqs["fracture_mass"] = fm
+                eqs["interface_flux"] = interface_flux(fops, fl, vm, X["p"], X["p_f"], a, p.normal_permeability,
+                                                       bc_values=self.flow_bc.values)
+        return eqs
+
+    def contact_parameters(self, p: Parameters | None = None) -> ContactParameters:
+        p = self.params if p is None else p
+        return ContactParameters(friction=p.friction, dilation_angle=p.dilation_angle,
+                                 reference_aperture=p.reference_aperture, t_char=p.t_char, c=p.c,
+                                 contact=self.contact, friction_on="friction" in self.effects,
+                                 dilation="dilation" in self.effects)
+
+    def _jump_n(self, du_m) -> AdArray | np.ndarray:
+        return self._n_sel @ (self.operators["mechanics"].jump @ du_m)
+
+    def _aperture_hydr(self, v, prev, p: Parameters):
+        """a_hydr = a_res + max(a_mech,0 + [u - u0]_n, 0) (eqs. (2a), (2c)); constant without mechanics."""
+        nfc = self.mdg.fracture.num_cells
+        if self.mech:
+            a = af.maximum(self._jump_n(v["u_m"]) + p.reference_aperture, 0.0) + p.residual_aperture
+            a_prev = np.maximum(self._jump_n(prev["u_m"]) + p.reference_aperture, 0.0) + p.residual_aperture
+            return a, a_prev
+        a = np.full(nfc, p.reference_aperture + p.residual_aperture)
+        return a, a
+
+    def _porosity(self, v, prev, ref: ReferenceState, p: Parameters):
+        """phi = phi0 + [alpha div_h(u - u0) + K_cons (p - p0)]/|K| + (p - p0)/M (eq. (3c))."""
+        g = self.mdg.matrix
+        vol = g.cell_volumes
+        phi0 = p.porosity
+        if not self.mech:
+            return v["p"] * self.minv + phi0, prev["p"] * self.minv + phi0
+        b = self.operators["biot"]
+        ops = self.operators["mechanics"]
+        alpha = b.alpha
+
+        def phi(du, du_m, dp):
+            inside = b.div_u @ du
+            if self.has_fractures:
+                inside = inside + b.bound_div_u @ (ops.mortar_to_faces @ du_m)
+            return (inside * alpha + b.stabilization @ dp) * (1.0 / vol) + dp * self.minv + phi0
+
+        dum = v["u_m"] if "u_m" in v else np.zeros(0)
+        dum_p = prev["u_m"] if "u_m" in prev else np.zeros(0)
+        return phi(v["u"], dum, v["p"]), phi(prev["u"], dum_p, prev["p"])
+
+    # ------------------------------------------------------------------ assembly and solve
+    def assemble(self, dx, dx_prev, ref, dt, params=None) -> tuple[np.ndarray, sps.csr_matrix]:
+        eqs = self.residual(dx, dx_prev, ref, dt, params)
+        return stack(eqs, self.equations, self.unknowns)
+
+    def row_scale(self, jac: sps.csr_matrix) -> np.ndarray:
+        """Row scaling: mechanics rows are already nondimensional (momentum by t_char sqrt|K|,
+        force balance by t_char |m|, contact by construction); flow rows are divided by
+        ``p_char * max_j |J_ij|`` at the start of the solve (p_char = t_char), so each scaled
+        residual reads as the pressure change that would fix it, in units of t_char."""
+        s = np.ones(self.equations.total)
+        a = abs(jac).max(axis=1).toarray().ravel()
+        for name in ("matrix_mass", "fracture_mass", "interface_flux"):
+            if name in self.equations.names:
+                sl = self.equations.slice(name)
+                s[sl] = 1.0 / (self.params.t_char * np.where(a[sl] > 0, a[sl], 1.0))
+        return s
+
+    def increment_scale(self) -> np.ndarray:
+        """Nondimensional increments: displacements by c (1/u_char), pressures by 1/t_char,
+        interface fluxes by their value for a t_char pressure drop over a_res/2, lambda by 1."""
+        s = self.unknowns.zeros()
+        p = self.params
+        itf = self.mdg.interface
+        for k in s:
+            if k in ("u", "u_m"):
+                s[k][:] = p.c
+            elif k in ("p", "p_f"):
+                s[k][:] = 1.0 / p.t_char
+            elif k == "v_m":
+                s[k][:] = 1.0 / (itf.cell_volumes * p.normal_permeability * 2.0 / p.residual_aperture * p.t_char)
+            else:
+                s[k][:] = 1.0
+        return self.unknowns.join(s)
+
+    def solve_step(self, ref: ReferenceState, dt: float, dx_prev: np.ndarray | None = None,
+                   dx_guess: np.ndarray | None = None, params: Parameters | None = None,
+                   options: NewtonOptions | None = None) -> NewtonResult:
+        """Solve G(dX; dX_prev, X0) = 0 for one (pseudo) time step by semi-smooth Newton."""
+        dx_prev = np.zeros(self.unknowns.total) if dx_prev is None else dx_prev
+        start = self.initial_guess(dx_prev, ref) if dx_guess is None else dx_guess
+        opts = options or NewtonOptions(residual_tol=self.scene.solver.newton_tolerance,
+                                        increment_tol=self.scene.solver.newton_tolerance,
+                                        max_iterations=self.scene.solver.max_newton_iterations)
+        _, jac0 = self.assemble(start, dx_prev, ref, dt, params)
+        rs = self.row_scale(jac0)
+
+        def fun(x):
+            r, j = self.assemble(x, dx_prev, ref, dt, params)
+            return rs * r, sps.diags(rs) @ j
+
+        res = newton(fun, start, opts, increment_scale=self.increment_scale(),
+                     state=lambda x: self.contact_states(x, dx_prev, ref, params),
+                     describe=self._describe_rows, describe_unknowns=self._describe_cols, solver=self.solver)
+        return res
+
+    def initial_guess(self, dx_prev: np.ndarray, ref: ReferenceState) -> np.ndarray:
+        """dX_prev, except cells with zero total traction start closed at -t_char (see
+        ``ContactMechanics.solve_step``)."""
+        guess = dx_prev.copy()
+        if "lambda" in self.unknowns.names:
+            sl = self.unknowns.slice("lambda")
+            lam = (ref.get("lambda", sl.stop - sl.start) + dx_prev[sl]).reshape(-1, 2)
+            g = guess[sl].reshape(-1, 2)
+            g[np.all(lam == 0.0, axis=1), 1] -= 1.0
+            guess[sl] = g.ravel()
+        return guess
+
+    def contact_states(self, dx, dx_prev, ref: ReferenceState, params: Parameters | None = None) -> np.ndarray | None:
+        if not self.contact:
+            return None
+        p = self.params if params is None else params
+        U = self.unknowns
+        d, dp = U.split(dx), U.split(dx_prev)
+        lam = (d["lambda"] + ref.get("lambda", d["lambda"].size)).reshape(-1, 2)
+        slip = (self.operators["mechanics"].jump @ (d["u_m"] - dp["u_m"])).reshape(-1, 2)[:, 0]
+        return contact_state(lam[:, 1], lam[:, 0], slip, np.full(lam.shape[0], p.friction))
+
+    def _describe_rows(self, idx) -> str:
+        return self._blocks_note(self.equations.describe(idx))
+
+    def _describe_cols(self, idx) -> str:
+        return self._blocks_note(self.unknowns.describe(idx))
+
+    def _blocks_note(self, text: str) -> str:
+        if self.mech and self.has_fractures:
+            blocks = floating_blocks(self.mdg)
+            if blocks.size:
+                text += f" (blocks {blocks[:10].tolist()} are cut out by fractures and held only by contact)"
+        return text
+
+    # ------------------------------------------------------------------ output
+    def state_values(self, ref: ReferenceState, dx: np.ndarray | None = None) -> dict[str, np.ndarray]:
+        """Total values X = X0 + dX per unknown."""
+        d = self.unknowns.split(np.zeros(self.unknowns.total) if dx is None else dx)
+        return {k: d[k] + ref.get(k, d[k].size) for k in d}
+
+    def fields(self, ref: ReferenceState, dx: np.ndarray | None = None) -> dict[str, np.ndarray]:
+        """Named fields of the state X0 + dX (DESIGN §7); absent when the scene does not compute them."""
+        X = self.state_values(ref, dx)
+        du = self.unknowns.split(np.zeros(self.unknowns.total) if dx is None else dx)
+        g, fr = self.mdg.matrix, self.mdg.fracture
+        out: dict[str, np.ndarray] = {"cell_centers": g.cell_centers.copy()}
+        p = self.params
+        if self.mech:
+            ops = self.operators["mechanics"]
+            u_m = X.get("u_m", np.zeros(2 * self.mdg.interface.num_cells))
+            bc = self.mech_loads.values + ops.mortar_to_faces @ u_m
+            sig = ops.disc.stress_cell @ X["u"] + ops.disc.stress_cell_bound @ bc
+            if self.flow:
+                sig = sig + self.operators["biot"].stress_cell_pressure @ X["p"]
+            out["displacement"] = X["u"].reshape(-1, 2)
+            out["stress"] = sig.reshape(-1, 3)
+        if self.flow:
+            out["pressure"] = X["p"].copy()
+            out["porosity"] = np.asarray(self._porosity(du, du, ref, p)[0])
+        if self.has_fractures:
+            out["fracture_cell_centers"] = fr.cell_centers.copy()
+            out["fracture_tangent"] = fr.tangents.copy()
+            out["fracture_normal"] = fr.normals.copy()
+            if self.flow:
+                out["fracture_pressure"] = X["p_f"].copy()
+            if self.mech:
+                ops = self.operators["mechanics"]
+                out["jump"] = (ops.jump @ X["u_m"]).reshape(-1, 2)
+                rel = self._jump_n(du["u_m"])
+                a_mech = np.maximum(rel + p.reference_aperture, 0.0)
+            else:
+                a_mech = np.full(fr.num_cells, p.reference_aperture)
+            out["aperture_mech"] = a_mech
+            out["aperture_hydr"] = a_mech + p.residual_aperture
+            if self.contact:
+                out["traction"] = X["lambda"].reshape(-1, 2) * p.t_char
+                out["contact_state"] = self.contact_states(
+                    np.zeros(self.unknowns.total) if dx is None else dx,
+                    np.zeros(self.unknowns.total), ref)
+        return out
+
+    def darcy_flux(self, ref: ReferenceState, dx: np.ndarray | None = None) -> np.ndarray:
+        """Matrix Darcy flux per face (m^3/s per unit depth) of the state X0 + dX."""
+        X = self.state_values(ref, dx)
+        vm = X.get("v_m", np.zeros(0))
+        q = matrix_darcy_flux(self.operators["flow"], self.fluid, AdArray(X["p"]), AdArray(vm),
+                              bc_values=self.flow_bc.values)
+        return q.val if isinstance(q, AdArray) else q
+
+    def export(self, ref: ReferenceState, out_dir, dx: np.ndarray | None = None) -> list[Path]:
+        """VTU files of the state (matrix and fracture fields) via meshio."""
+        from .io.vtk import write_mdgrid
+
+        f = self.fields(ref, dx)
+        nc, nfc = self.mdg.matrix.num_cells, self.mdg.fracture.num_cells
+        cell = {k: v for k, v in f.items() if k not in ("cell_centers",) and np.shape(v)[0] == nc
+                and not k.startswith("fracture_")}
+        frac = {k: v for k, v in f.items() if np.shape(v)[0] == nfc and k not in cell
+                and k not in ("fracture_cell_centers",)} if nfc else None
+        return write_mdgrid(self.mdg, out_dir, cell_data=cell, fracture_data=frac)
+
+    def dofs(self) -> dict[str, int]:
+        return self.unknowns.as_dict()
+
+
+def build(scene: Scene, *, quiet: bool = True, mdg: MixedDimensionalGrid | None = None) -> Model:
+    """Mesh the scene (unless ``mdg`` is given), discretize what its effects use, return the model."""
+    from .meshing import build_grid
+
+    t0 = time.perf_counter()
+    report = None
+    if mdg is None:
+        mdg, report = build_grid(scene, quiet=quiet)
+    t_mesh = time.perf_counter() - t0
+    e = scene.effects
+    switches = {n: bool(getattr(e, n)) for n in fx.EFFECTS}
+    try:
+        effects = fx.resolve(switches, mdg.fracture.num_cells > 0)
+    except fx.EffectError as err:
+        from .scene import SceneError
+        raise SceneError(str(err), key="effects") from err
+    model = Model(scene=scene, mdg=mdg, effects=effects, params=Parameters.from_scene(scene), mesh_report=report)
+    model.timings["mesh"] = t_mesh
+    return model
