@@ -9,7 +9,7 @@ operators). The same residual serves the forward model and the initializer (DESI
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -235,18 +235,11 @@ class Model:
         eqs = self.residual(dx, dx_prev, ref, dt, params)
         return stack(eqs, self.equations, self.unknowns)
 
-    def row_scale(self, jac: sps.csr_matrix) -> np.ndarray:
-        """Row scaling: mechanics rows are already nondimensional (momentum by t_char sqrt|K|,
-        force balance by t_char |m|, contact by construction); flow rows are divided by
-        ``p_char * max_j |J_ij|`` at the start of the solve (p_char = t_char), so each scaled
-        residual reads as the pressure change that would fix it, in units of t_char."""
-        s = np.ones(self.equations.total)
+    @staticmethod
+    def row_scale(jac: sps.csr_matrix) -> np.ndarray:
+        """Row equilibration 1 / max_j |J_ij| (rows without entries keep 1)."""
         a = abs(jac).max(axis=1).toarray().ravel()
-        for name in ("matrix_mass", "fracture_mass", "interface_flux"):
-            if name in self.equations.names:
-                sl = self.equations.slice(name)
-                s[sl] = 1.0 / (self.params.t_char * np.where(a[sl] > 0, a[sl], 1.0))
-        return s
+        return 1.0 / np.where(a > 0, a, 1.0)
 
     def increment_scale(self) -> np.ndarray:
         """Nondimensional increments: displacements by c (1/u_char), pressures by 1/t_char,
@@ -274,16 +267,24 @@ class Model:
         opts = options or NewtonOptions(residual_tol=self.scene.solver.newton_tolerance,
                                         increment_tol=self.scene.solver.newton_tolerance,
                                         max_iterations=self.scene.solver.max_newton_iterations)
+        # Newton works on nondimensional unknowns y = D x (D = increment_scale: displacements
+        # in u_char, pressures in t_char, ...) and equilibrated rows R (from the Jacobian at the
+        # start point, so deterministic): it solves R G(D^-1 y) = 0. The scaled residual then
+        # reads as the size of the correction still needed, in those units.
+        d = self.increment_scale()
+        cinv = sps.diags(1.0 / d)
         _, jac0 = self.assemble(start, dx_prev, ref, dt, params)
-        rs = self.row_scale(jac0)
+        rs = self.row_scale((jac0 @ cinv).tocsr())
+        rmat = sps.diags(rs)
 
-        def fun(x):
-            r, j = self.assemble(x, dx_prev, ref, dt, params)
-            return rs * r, sps.diags(rs) @ j
+        def fun(y):
+            r, j = self.assemble(y / d, dx_prev, ref, dt, params)
+            return rs * r, (rmat @ j @ cinv).tocsr()
 
-        res = newton(fun, start, opts, increment_scale=self.increment_scale(),
-                     state=lambda x: self.contact_states(x, dx_prev, ref, params),
+        res = newton(fun, d * start, opts,
+                     state=lambda y: self.contact_states(y / d, dx_prev, ref, params),
                      describe=self._describe_rows, describe_unknowns=self._describe_cols, solver=self.solver)
+        res.x = res.x / d
         return res
 
     def initial_guess(self, dx_prev: np.ndarray, ref: ReferenceState) -> np.ndarray:
@@ -328,7 +329,12 @@ class Model:
         return {k: d[k] + ref.get(k, d[k].size) for k in d}
 
     def fields(self, ref: ReferenceState, dx: np.ndarray | None = None) -> dict[str, np.ndarray]:
-        """Named fields of the state X0 + dX (DESIGN §7); absent when the scene does not compute them."""
+        """Named fields of the state X0 + dX (DESIGN §7); absent when the scene does not compute them.
+
+        For a naive reference (laws expanded around the stress-free state) the apertures and
+        porosity are those of the naive model, i.e. relative to X = 0.
+        """
+        ref, dx = self._law_reference(ref, dx)
         X = self.state_values(ref, dx)
         du = self.unknowns.split(np.zeros(self.unknowns.total) if dx is None else dx)
         g, fr = self.mdg.matrix, self.mdg.fracture
@@ -368,6 +374,78 @@ class Model:
                     np.zeros(self.unknowns.total), ref)
         return out
 
+    def _law_reference(self, ref: ReferenceState, dx: np.ndarray | None):
+        """(reference of the constitutive laws, increments over it) for a state."""
+        if ref.meta.get("laws_reference") == "stress_free":
+            base = ref.meta["increments"]
+            return self.zero_reference(), base.copy() if dx is None else base + dx
+        return ref, dx
+
+    # ------------------------------------------------------------------ initializer and runs
+    def initialize(self, **options):
+        """Reconstruct X0 (paper Algorithm 1); options override ``[initialization]``."""
+        from .initialization.fixed_point import initialize
+
+        t0 = time.perf_counter()
+        out = initialize(self, **options)
+        self.timings["initialize"] = time.perf_counter() - t0
+        self.timings["assemble"] = self.timings.get("assemble", 0.0) + out.seconds_assemble
+        self.timings["solve"] = self.timings.get("solve", 0.0) + out.seconds_solve
+        return out
+
+    def run(self, reference: ReferenceState, *, end_time: float | None = None, time_step: float | None = None,
+            injection: dict | None = None, on_step=None) -> "RunResult":
+        """Forward implicit-Euler run from ``reference`` over ``[simulation]`` (or the arguments)."""
+        from .solvers.timestepping import TimeSchedule, run_implicit_euler
+
+        sim = self.scene.simulation
+        end = end_time if end_time is not None else (sim.end_time if sim else 864000.0)
+        step = time_step if time_step is not None else (sim.time_step if sim else 86400.0)
+        if injection is None and sim is not None and sim.injection is not None:
+            injection = {"point": sim.injection.point, "fracture_cell": sim.injection.fracture_cell,
+                         "rate": sim.injection.rate}
+        params = self.params
+        target = None
+        if injection:
+            params, target = self._with_injection(injection)
+        base, dx0 = self._law_reference(reference, None)
+        dx0 = np.zeros(self.unknowns.total) if dx0 is None else dx0
+        states: list[RunState] = []
+
+        def one(x_prev, t, dt):
+            return self.solve_step(base, dt, dx_prev=x_prev, params=params)
+
+        def record(rec, x):
+            states.append(RunState(time=rec.time, dx=x.copy(), newton_iterations=rec.newton_iterations,
+                                   cuts=rec.cuts))
+            if on_step is not None:
+                on_step(rec)
+
+        t0 = time.perf_counter()
+        final, records = run_implicit_euler(one, dx0, TimeSchedule(end_time=end, time_step=step), on_step=record)
+        self.timings["run"] = time.perf_counter() - t0
+        return RunResult(reference=base, states=states, history=records, injection=target)
+
+    def _with_injection(self, injection: dict):
+        """Parameters with a point source (kg/s) in the nearest fracture cell (or matrix cell)."""
+        rate = float(injection.get("rate", 1e-3))
+        fr, g = self.mdg.fracture, self.mdg.matrix
+        cell = injection.get("fracture_cell")
+        point = injection.get("point")
+        if self.has_fractures and (cell is not None or point is not None):
+            if cell is None:
+                cell = int(np.argmin(np.linalg.norm(fr.cell_centers - np.asarray(point), axis=1)))
+            if not 0 <= int(cell) < fr.num_cells:
+                raise ValueError(f"simulation.injection.fracture_cell = {cell} is not a fracture cell "
+                                 f"(0..{fr.num_cells - 1})")
+            src = np.zeros(fr.num_cells)
+            src[int(cell)] = rate
+            return replace(self.params, fracture_source=src), ("fracture", int(cell))
+        c = int(np.argmin(np.linalg.norm(g.cell_centers - np.asarray(point if point is not None else g.cell_centers[0]), axis=1)))
+        src = np.zeros(g.num_cells)
+        src[c] = rate
+        return replace(self.params, matrix_source=src), ("matrix", c)
+
     def darcy_flux(self, ref: ReferenceState, dx: np.ndarray | None = None) -> np.ndarray:
         """Matrix Darcy flux per face (m^3/s per unit depth) of the state X0 + dX."""
         X = self.state_values(ref, dx)
@@ -390,6 +468,28 @@ class Model:
 
     def dofs(self) -> dict[str, int]:
         return self.unknowns.as_dict()
+
+
+@dataclass(frozen=True, eq=False)
+class RunState:
+    time: float
+    dx: np.ndarray  # increments over the run's reference
+    newton_iterations: int
+    cuts: int
+
+
+@dataclass(eq=False)
+class RunResult:
+    """A forward run: ``states`` (one per time step), ``final``, ``history`` (step records)."""
+
+    reference: ReferenceState
+    states: list[RunState]
+    history: list
+    injection: tuple[str, int] | None = None
+
+    @property
+    def final(self) -> RunState:
+        return self.states[-1]
 
 
 def build(scene: Scene, *, quiet: bool = True, mdg: MixedDimensionalGrid | None = None) -> Model:
