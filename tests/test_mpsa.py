@@ -467,16 +467,17 @@ def test_split_grid_walls_as_dirichlet_linear_exact(name):
     assert eu < 1e-12 and et < 1e-12
 
 
-def test_accepts_shared_bc_proposal_and_topology_reuse():
-    """``discretization.bc.VectorBC`` (same fields) works; a reused SubcellTopology too."""
-    from refstate_dfm.discretization import bc as shared_bc
+def test_accepts_duck_typed_bc_and_topology_reuse():
+    """Any object with VectorBC's fields works; a reused SubcellTopology too."""
+    from types import SimpleNamespace
+
     from refstate_dfm.discretization.subcell import SubcellTopology
 
     g = skewed_grid(seed=12)
     left, right, bot, top = sides(g)
     mine = VectorBC.from_faces(g, rollers=left, dirichlet=bot & ~left, neumann=(right | top) & ~bot)
-    other = shared_bc.VectorBC(dirichlet=np.array(mine.dirichlet), neumann=np.array(mine.neumann),
-                               basis=np.array(mine.basis))
+    other = SimpleNamespace(dirichlet=np.array(mine.dirichlet), neumann=np.array(mine.neumann),
+                            basis=np.array(mine.basis), values=None)
     st = isotropic_stiffness(MU, LAM, g.num_cells)
     a = mpsa(g, st, mine)
     b = mpsa(g, st, other, topology=SubcellTopology(g))

@@ -17,8 +17,7 @@ degrees. Fracture walls are Dirichlet in both global components; their data is t
 The data vector used by the discretization matrices is ``values.ravel()``, i.e. interleaved
 ``bc[2 f + k]``, always *in the face basis*. Values on interior faces are ignored.
 
-This class has the same fields and semantics as the proposal
-:class:`refstate_dfm.discretization.bc.VectorBC`; :func:`resolve_vector_bc` accepts either.
+:func:`resolve_vector_bc` also accepts any object with the same fields.
 """
 from __future__ import annotations
 
@@ -220,7 +219,7 @@ def resolve_vector_bc(bc, grid: Grid) -> tuple[np.ndarray, np.ndarray, np.ndarra
     """``(dirichlet, neumann, basis)`` for the boundary faces, validated.
 
     Accepts this module's :class:`VectorBC` or any object with the same fields (``dirichlet``,
-    ``neumann``, ``basis``), e.g. ``discretization.bc.VectorBC``.
+    ``neumann``, ``basis``).
     """
     if bc is None:
         raise BoundaryConditionError("mechanics needs a boundary condition (VectorBC); got None")
