@@ -105,10 +105,16 @@ def rigid_mode_constraints(mdg: MixedDimensionalGrid, bc: VectorBC, tol: float =
 
     The rigid modes (x- and y-translation, rotation about the centroid) are evaluated on the
     Dirichlet components of the outer boundary faces (in their face basis); the modes in the
-    null space of that matrix are unconstrained. For each, one row ``sum_K |K| r(x_K) . u_K``
-    over the cells of the blocks that touch the outer boundary is returned (None if all three
-    modes are fixed). They enter the momentum balance with Lagrange multipliers, so a balanced
-    traction load leaves the multipliers at zero; an unbalanced one is reported by them.
+    null space of that matrix are unconstrained (all three under traction on every side). Each
+    free mode gets one constraint ``r(x_a) . u_a + r(x_b) . u_b = 0`` on two *anchor* cells: the
+    cells nearest to the bottom-left and bottom-right corners of the box, far from the
+    fractures of a typical scene. The constraints enter the momentum balance with Lagrange
+    multipliers (the reactions at the anchors). Under balanced loads the translation reactions
+    vanish to round-off and the rotation reaction is the small discrete torque imbalance of
+    MPSA-W's weak symmetry. Anchoring at two cells keeps the Jacobian sparse: constraints on
+    all cells would add dense rows and columns that ruin the fill-reducing ordering of the
+    direct solver (measured: 1.4 s instead of 0.1 s per pardiso factorization at 15k unknowns).
+    Returns None if all modes are fixed.
     """
     g = mdg.matrix
     outer = (mdg.face_side >= 0) & (mdg.face_side < FRACTURE_WALL)
@@ -125,27 +131,25 @@ def rigid_mode_constraints(mdg: MixedDimensionalGrid, bc: VectorBC, tol: float =
 
     f = np.flatnonzero(outer)
     vals = np.einsum("fkd,fjd->fjk", basis[f], modes(g.face_centers[f]))  # (nf, 3, 2): comp k
-    dmask = bc.dirichlet[f]  # (nf, 2)
-    rows = np.transpose(vals, (0, 2, 1))[dmask]  # (ndir, 3)
+    rows = np.transpose(vals, (0, 2, 1))[bc.dirichlet[f]]  # (ndir, 3)
     if rows.shape[0]:
-        scale = np.abs(rows).max()
-        _, s, vt = np.linalg.svd(rows / scale, full_matrices=True)
-        rank = int(np.sum(s > tol))
-        free = vt[rank:]
+        _, s, vt = np.linalg.svd(rows / np.abs(rows).max(), full_matrices=True)
+        free = vt[int(np.sum(s > tol)):]
     else:
         free = np.eye(3)
     if free.shape[0] == 0:
         return None
-    touching = np.unique(mdg.cell_block[g.face_cells[f, 0]])
-    cells = np.flatnonzero(np.isin(mdg.cell_block, touching))
-    mc = modes(g.cell_centers[cells])  # (n, 3, 2)
-    w = g.cell_volumes[cells][:, None, None] * np.einsum("kj,njd->nkd", free, mc)  # (n, k, 2)
+    x0, y0, x1, _ = mdg.box
+    touching = np.isin(mdg.cell_block, np.unique(mdg.cell_block[g.face_cells[f, 0]]))
+    cand = np.flatnonzero(touching)
+    anchors = [int(cand[np.argmin(np.linalg.norm(g.cell_centers[cand] - corner, axis=1))])
+               for corner in ((x0, y0), (x1, y0))]
+    length = max(np.ptp(g.nodes, axis=0).max(), 1e-300)
+    w = np.einsum("kj,njd->knd", free, modes(g.cell_centers[anchors])) / length  # (k, 2, 2)
     k = free.shape[0]
-    r = np.repeat(np.arange(k)[None, :, None], cells.size, 0)
-    c = 2 * cells[:, None, None] + np.arange(2)[None, None, :]
-    r, c = np.broadcast_arrays(r, c)
-    scale = 1.0 / g.cell_volumes[cells].sum() / max(np.ptp(g.nodes, axis=0).max(), 1e-300)
-    return sps.csr_matrix((w.ravel() * scale, (r.ravel(), c.ravel())), shape=(k, 2 * g.num_cells))
+    r = np.repeat(np.arange(k), 4)
+    c = np.tile((2 * np.asarray(anchors)[:, None] + np.arange(2)).ravel(), k)
+    return sps.csr_matrix((w.reshape(k, 4).ravel(), (r, c)), shape=(k, 2 * g.num_cells))
 
 
 def floating_blocks(mdg: MixedDimensionalGrid) -> np.ndarray:
