@@ -65,6 +65,7 @@ DESIGN_DEFAULTS = {
     "solver.characteristic_traction": 1.0e6,
     "solver.contact_constant_scale": 1.0,
     "solver.discretization": "mpfa",
+    "solver.tangential_form": "return_map",
 }
 
 # DESIGN §7's example scene, with its commented-out parts switched on.

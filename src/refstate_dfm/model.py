@@ -194,7 +194,8 @@ class Model:
         return ContactParameters(friction=p.friction, dilation_angle=p.dilation_angle,
                                  reference_aperture=p.reference_aperture, t_char=p.t_char, c=p.c,
                                  contact=self.contact, friction_on="friction" in self.effects,
-                                 dilation="dilation" in self.effects)
+                                 dilation="dilation" in self.effects,
+                                 tangential_form=self.scene.solver.tangential_form)
 
     def _jump_n(self, du_m) -> AdArray | np.ndarray:
         return self._n_sel @ (self.operators["mechanics"].jump @ du_m)
@@ -307,7 +308,7 @@ class Model:
         d, dp = U.split(dx), U.split(dx_prev)
         lam = (d["lambda"] + ref.get("lambda", d["lambda"].size)).reshape(-1, 2)
         slip = (self.operators["mechanics"].jump @ (d["u_m"] - dp["u_m"])).reshape(-1, 2)[:, 0]
-        return contact_state(lam[:, 1], lam[:, 0], slip, np.full(lam.shape[0], p.friction))
+        return contact_state(lam[:, 1], lam[:, 0], slip * p.c, np.full(lam.shape[0], p.friction))
 
     def _describe_rows(self, idx) -> str:
         return self._blocks_note(self.equations.describe(idx))

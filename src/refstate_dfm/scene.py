@@ -400,6 +400,7 @@ class Solver:
     characteristic_traction: float = _spec(1.0e6, _number(gt=0), "Pa")
     contact_constant_scale: float = _spec(1.0, _number(gt=0), "-")
     discretization: str = _spec("mpfa", _choice("mpfa", "tpfa"))
+    tangential_form: str = _spec("return_map", _choice("return_map", "complementarity"))
 
 
 @dataclass(frozen=True)

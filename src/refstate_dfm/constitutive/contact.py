@@ -62,8 +62,9 @@ def contact_state(lam_n: np.ndarray, lam_t: np.ndarray, slip_increment: np.ndarr
                   friction: np.ndarray, tol: float = 1e-10) -> np.ndarray:
     """0 open, 1 stick, 2 slip per fracture cell (for logging; METHODS §1.2 state reporting).
 
-    Open if ``lambda_n >= -tol``; else stick if ``b - |lambda_t| > tol`` or the slip increment
-    is below ``tol``; otherwise slip.
+    All arguments are nondimensional: tractions in t_char, ``slip_increment`` times the
+    numerical constant c. Open if ``lambda_n >= -tol``; else stick if ``b - |lambda_t| > tol``
+    or the scaled slip increment is below ``tol``; otherwise slip.
     """
     b = np.maximum(-np.asarray(friction) * lam_n, 0.0)
     state = np.full(lam_n.shape, SLIP, dtype=np.int8)

@@ -23,6 +23,7 @@ from ..ad import AdArray
 from ..ad import functions as af
 from ..constitutive.contact import (contact_state, normal_complementarity, tangential_complementarity,
                                     tangential_return_map)
+from ..solvers.linear import DirectSolver
 from ..solvers.newton import NewtonOptions, NewtonResult, newton
 from .dofs import DofMap, stack
 from .mechanics import (MechanicsOperators, MechanicsSetupError, face_tractions, floating_blocks,
@@ -42,7 +43,7 @@ class ContactParameters:
     contact: bool = True
     friction_on: bool = True
     dilation: bool = False
-    tangential_form: str = "complementarity"  # or "return_map"
+    tangential_form: str = "return_map"  # or "complementarity" (PorePy's form; see docs/contact_mechanics.md)
     open_tol: float = 1e-10
 
 
@@ -61,6 +62,7 @@ class ContactMechanics:
     equations: DofMap = field(init=False)
 
     def __post_init__(self) -> None:
+        self._solver = None
         mdg = self.ops.mdg
         nc, nm, nfc = mdg.matrix.num_cells, mdg.interface.num_cells, mdg.fracture.num_cells
         if self.params.tangential_form not in ("complementarity", "return_map"):
@@ -123,7 +125,8 @@ class ContactMechanics:
         d, d0, dp = (self.unknowns.split(a) for a in (dx, x0, dx_prev))
         lam = (d["lambda"] + d0["lambda"]).reshape(-1, 2)
         slip = (self.ops.jump @ (d["u_m"] - dp["u_m"])).reshape(-1, 2)[:, 0]
-        return contact_state(lam[:, 1], lam[:, 0], slip, np.broadcast_to(self.params.friction, lam.shape[:1]))
+        return contact_state(lam[:, 1], lam[:, 0], slip * self.params.c,
+                             np.broadcast_to(self.params.friction, lam.shape[:1]))
 
     # ------------------------------------------------------------------ solve
     def solve_step(self, dx_prev: np.ndarray, x0: np.ndarray, bc_values: np.ndarray,
@@ -141,7 +144,14 @@ class ContactMechanics:
         return newton(lambda x: self.assemble(x, dx_prev, x0, bc_values, body_force, p_f), start, options,
                       increment_scale=self.increment_scale(),
                       state=lambda x: self.states(x, dx_prev, x0),
-                      describe=self.describe_equations, describe_unknowns=self.describe)
+                      describe=self.describe_equations, describe_unknowns=self.describe,
+                      solver=self._direct_solver(options.linear_solver))
+
+    def _direct_solver(self, backend: str) -> DirectSolver:
+        """One reusable solver per problem (a pardiso handle is costly to create)."""
+        if self._solver is None or self._solver.requested != backend:
+            self._solver = DirectSolver(backend)
+        return self._solver
 
     def initial_guess(self, dx_prev: np.ndarray, x0: np.ndarray) -> np.ndarray:
         guess = dx_prev.copy()

@@ -108,7 +108,7 @@ def rigid_mode_constraints(mdg: MixedDimensionalGrid, bc: VectorBC, tol: float =
     null space of that matrix are unconstrained (all three under traction on every side). Each
     free mode gets one constraint ``r(x_a) . u_a + r(x_b) . u_b = 0`` on two *anchor* cells: the
     cells nearest to the bottom-left and bottom-right corners of the box, far from the
-    fractures of a typical scene. The constraints enter the momentum balance with Lagrange
+    fractures of a typical scene (the rotation is taken about the anchors' midpoint). The constraints enter the momentum balance with Lagrange
     multipliers (the reactions at the anchors). Under balanced loads the translation reactions
     vanish to round-off and the rotation reaction is the small discrete torque imbalance of
     MPSA-W's weak symmetry. Anchoring at two cells keeps the Jacobian sparse: constraints on
@@ -118,7 +118,15 @@ def rigid_mode_constraints(mdg: MixedDimensionalGrid, bc: VectorBC, tol: float =
     """
     g = mdg.matrix
     outer = (mdg.face_side >= 0) & (mdg.face_side < FRACTURE_WALL)
-    xc = (g.cell_volumes[:, None] * g.cell_centers).sum(axis=0) / g.cell_volumes.sum()
+    f = np.flatnonzero(outer)
+    x0, y0, x1, _ = mdg.box
+    touching = np.isin(mdg.cell_block, np.unique(mdg.cell_block[g.face_cells[f, 0]]))
+    cand = np.flatnonzero(touching)
+    anchors = [int(cand[np.argmin(np.linalg.norm(g.cell_centers[cand] - corner, axis=1))])
+               for corner in ((x0, y0), (x1, y0))]
+    # rotation about the anchors' midpoint: its reactions then have no net force, so under a
+    # balanced load the translation multipliers vanish and only the rotation one is nonzero
+    xc = g.cell_centers[anchors].mean(axis=0)
     basis = bc.full_basis() if hasattr(bc, "full_basis") else np.tile(np.eye(2), (g.num_faces, 1, 1))
 
     def modes(x: np.ndarray) -> np.ndarray:  # (n, 3, 2): value of each mode at x
@@ -129,7 +137,6 @@ def rigid_mode_constraints(mdg: MixedDimensionalGrid, bc: VectorBC, tol: float =
         m[:, 2, 0], m[:, 2, 1] = -r[:, 1], r[:, 0]
         return m
 
-    f = np.flatnonzero(outer)
     vals = np.einsum("fkd,fjd->fjk", basis[f], modes(g.face_centers[f]))  # (nf, 3, 2): comp k
     rows = np.transpose(vals, (0, 2, 1))[bc.dirichlet[f]]  # (ndir, 3)
     if rows.shape[0]:
@@ -139,13 +146,8 @@ def rigid_mode_constraints(mdg: MixedDimensionalGrid, bc: VectorBC, tol: float =
         free = np.eye(3)
     if free.shape[0] == 0:
         return None
-    x0, y0, x1, _ = mdg.box
-    touching = np.isin(mdg.cell_block, np.unique(mdg.cell_block[g.face_cells[f, 0]]))
-    cand = np.flatnonzero(touching)
-    anchors = [int(cand[np.argmin(np.linalg.norm(g.cell_centers[cand] - corner, axis=1))])
-               for corner in ((x0, y0), (x1, y0))]
     length = max(np.ptp(g.nodes, axis=0).max(), 1e-300)
-    w = np.einsum("kj,njd->knd", free, modes(g.cell_centers[anchors])) / length  # (k, 2, 2)
+    w = np.einsum("kj,njd->knd", free, modes(g.cell_centers[anchors])) / length  # (k, 2 anchors, 2)
     k = free.shape[0]
     r = np.repeat(np.arange(k), 4)
     c = np.tile((2 * np.asarray(anchors)[:, None] + np.arange(2)).ravel(), k)

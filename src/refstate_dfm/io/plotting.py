@@ -14,7 +14,7 @@ from matplotlib.collections import LineCollection
 from matplotlib.colors import ListedColormap
 from matplotlib.figure import Figure
 
-__all__ = ["plot_network", "plot_mesh", "network_bbox"]
+__all__ = ["plot_network", "plot_mesh", "network_bbox", "plot_history", "plot_fracture_field", "plot_cell_field"]
 
 Box = tuple[float, float, float, float]
 
@@ -139,4 +139,66 @@ def plot_mesh(mdg: Any, path: str | os.PathLike[str], zoom_box: Sequence[float] 
         _style(ax, title)
     fig.suptitle(f"{s['matrix_cells']} triangles, {s['fracture_cells']} fracture cells, "
                  f"min angle {s['min_angle_deg']:.1f}°")
+    return _save(fig, path)
+
+
+def plot_history(init: Any, path: str | os.PathLike[str]) -> Path:
+    """Initializer convergence: scaled increment per variable, Newton iterations, states."""
+    fig = Figure(figsize=(11, 3.6))
+    axs = fig.subplots(1, 3)
+    it = [h.iteration for h in init.history]
+    names = sorted({k for h in init.history for k in h.increment_norms})
+    for name in names:
+        vals = [max(h.increment_norms.get(name, 0.0), 1e-18) for h in init.history]
+        axs[0].semilogy(it, vals, marker="o", label=name)
+    axs[0].set_xlabel("initializer iteration")
+    axs[0].set_ylabel("scaled increment (rms)")
+    axs[0].legend(fontsize=7)
+    axs[1].bar(it, [h.newton_iterations for h in init.history], color="tab:gray")
+    axs[1].set_xlabel("initializer iteration")
+    axs[1].set_ylabel("Newton iterations")
+    for key, color in (("open", "tab:red"), ("stick", "tab:blue"), ("slip", "tab:orange")):
+        axs[2].plot(it, [getattr(h, key) for h in init.history], marker="o", color=color, label=key)
+    axs[2].set_xlabel("initializer iteration")
+    axs[2].set_ylabel("fracture cells")
+    axs[2].legend(fontsize=7)
+    fig.suptitle(f"{init.method}: {init.stop_reason[:80]}", fontsize=9)
+    fig.tight_layout()
+    return _save(fig, path)
+
+
+def plot_fracture_field(mdg: Any, values: np.ndarray, path: str | os.PathLike[str], *, label: str,
+                        zoom_box: Sequence[float] | None = None, cmap: str = "viridis") -> Path:
+    """A field on the fracture cells, drawn as coloured segments."""
+    fr = mdg.fracture
+    fig = Figure(figsize=(6.4, 5.6))
+    ax = fig.subplots()
+    segs = fr.nodes[fr.cell_nodes]
+    lc = LineCollection(segs, array=np.asarray(values, dtype=float), cmap=colormaps[cmap], linewidths=2.0)
+    ax.add_collection(lc)
+    fig.colorbar(lc, ax=ax, label=label, shrink=0.85)
+    view = zoom_box or network_bbox(fr.nodes) or mdg.box
+    ax.set_xlim(view[0], view[2])
+    ax.set_ylim(view[1], view[3])
+    _style(ax, label)
+    return _save(fig, path)
+
+
+def plot_cell_field(mdg: Any, values: np.ndarray, path: str | os.PathLike[str], *, label: str,
+                    zoom_box: Sequence[float] | None = None, cmap: str = "magma") -> Path:
+    """A cell field of the matrix (tripcolor), the fractures drawn on top."""
+    from matplotlib.tri import Triangulation
+
+    g, fr = mdg.matrix, mdg.fracture
+    fig = Figure(figsize=(6.4, 5.6))
+    ax = fig.subplots()
+    tri = Triangulation(g.nodes[:, 0], g.nodes[:, 1], g.cell_nodes)
+    pc = ax.tripcolor(tri, facecolors=np.asarray(values, dtype=float), cmap=colormaps[cmap], shading="flat")
+    fig.colorbar(pc, ax=ax, label=label, shrink=0.85)
+    if fr.num_cells:
+        ax.add_collection(LineCollection(fr.nodes[fr.cell_nodes], colors="w", linewidths=0.8))
+    view = zoom_box or mdg.box
+    ax.set_xlim(view[0], view[2])
+    ax.set_ylim(view[1], view[3])
+    _style(ax, label)
     return _save(fig, path)

@@ -51,3 +51,55 @@ def write_summary(summary: Mapping[str, Any], path: str | os.PathLike[str]) -> P
     path = Path(path)
     path.write_text(dumps_summary(summary) + "\n", encoding="utf-8")
     return path
+
+
+def _stats(v: np.ndarray) -> dict[str, float | None]:
+    v = np.asarray(v, dtype=float)
+    if v.size == 0:
+        return {"min": None, "median": None, "max": None}
+    return {"min": float(v.min()), "median": float(np.median(v)), "max": float(v.max())}
+
+
+def model_summary(model: Any, init: Any, *, timings: Mapping[str, float], run: Any = None) -> dict[str, Any]:
+    """The summary.json content of an initialization (and optional forward run), DESIGN §7."""
+    from .. import __version__
+
+    f = model.fields(init.reference)
+    counts = {"open": 0, "stick": 0, "slip": 0}
+    if "contact_state" in f:
+        cs = f["contact_state"]
+        counts = {k: int(np.count_nonzero(cs == i)) for i, k in enumerate(("open", "stick", "slip"))}
+    last = init.history[-1] if init.history else None
+    if last is not None and model.contact:  # the state of the last pseudo time step
+        counts = {"open": last.open, "stick": last.stick, "slip": last.slip}
+    out: dict[str, Any] = {
+        "version": __version__,
+        "scene": model.scene.to_dict(),
+        "mesh": model.mdg.summary() if model.mesh_report is None else model.mesh_report.summary(),
+        "dofs": model.dofs(),
+        "effects": list(model.effects),
+        "converged": bool(init.converged),
+        "stop_reason": init.stop_reason,
+        "method": init.method,
+        "schedule": {k: list(v) for k, v in init.schedule.items()},
+        "iterations": [{"increment_norm": h.increment_norm, "newton_iterations": h.newton_iterations,
+                        "open": h.open, "stick": h.stick, "slip": h.slip, "changed": h.changed,
+                        "seconds": h.seconds, "increment_norms": h.increment_norms,
+                        "parameters": h.parameters} for h in init.history],
+        "timings": dict(timings),
+        "fracture": {"aperture_mech": _stats(f.get("aperture_mech", [])),
+                     "aperture_hydr": _stats(f.get("aperture_hydr", [])), **counts},
+        "matrix": {"displacement_max": float(np.abs(f["displacement"]).max()) if "displacement" in f else None,
+                   "pressure_min": float(f["pressure"].min()) if "pressure" in f else None,
+                   "pressure_max": float(f["pressure"].max()) if "pressure" in f else None},
+        "files": [],
+    }
+    if run is not None:
+        fr = model.fields(run.reference, run.final.dx)
+        out["run"] = {"steps": len(run.states), "end_time": run.final.time,
+                      "newton_iterations": [s.newton_iterations for s in run.states],
+                      "cuts": [s.cuts for s in run.states], "injection": run.injection,
+                      "fracture_pressure_max_change": float(np.max(fr["fracture_pressure"] - f["fracture_pressure"]))
+                      if "fracture_pressure" in fr else None,
+                      "aperture_hydr": _stats(fr.get("aperture_hydr", []))}
+    return out
