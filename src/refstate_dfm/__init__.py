@@ -5,10 +5,16 @@ Public entry points (DESIGN §7)::
 
     import refstate_dfm as rd
     scene = rd.load_scene("examples/scenes/salt_cove.toml", overrides={"mesh.h_fracture": 2.0})
-    mdg, report = rd.build_grid(scene)      # clean network -> gmsh mesh -> split grid
+    model = rd.build(scene)                 # mesh + grids + the operators the effects use
+    init = model.initialize()               # InitResult: .reference (X0), .history, .converged
+    res = model.run(init.reference)         # forward schedule from X0
+    model.export(init.reference, "out/")    # VTU files
 """
 from .data import DataError, salt_cove
+from .constitutive.reference import ReferenceState
+from .initialization.fixed_point import InitResult
 from .meshing import MeshReport, build_grid
+from .model import Model, RunResult, build
 from .scene import (
     Scene,
     SceneError,
@@ -25,6 +31,11 @@ __version__ = "0.1.0"
 __all__ = [
     "__version__",
     "DataError",
+    "InitResult",
+    "Model",
+    "ReferenceState",
+    "RunResult",
+    "build",
     "MeshReport",
     "Scene",
     "SceneError",

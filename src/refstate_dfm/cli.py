@@ -1,8 +1,10 @@
 """The ``refstate-dfm`` command line (DESIGN §7).
 
-Subcommands: ``mesh SCENE`` (clean, mesh, build the grids) and ``demo`` (the Salt Cove scene at a
-modest resolution). Bad input exits with code 2 and one line ``refstate-dfm: error: ...`` on
-stderr; nothing is written to ``--out`` unless every stage succeeded.
+Subcommands: ``mesh SCENE`` (clean, mesh, build the grids), ``init SCENE`` (the initializer),
+``run SCENE`` (initializer, then the forward schedule) and ``demo`` (the Salt Cove
+initialization at a modest resolution). Bad input exits with code 2 and one line
+``refstate-dfm: error: ...`` on stderr; nothing is written to ``--out`` unless every stage
+succeeded. An initializer that does not converge writes its summary and exits with code 1.
 """
 from __future__ import annotations
 
@@ -18,6 +20,8 @@ import tomllib
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from . import __version__
 from .data import DataError, synthetic_network
@@ -38,7 +42,10 @@ def _known_errors() -> tuple[type[BaseException], ...]:
     """Errors that mean bad input (exit 2), not a bug: the stage modules' own error types."""
     errors: list[type[BaseException]] = [SceneError, DataError, FileNotFoundError, CLIError]
     for module, name in (("geometry.network", "NetworkError"), ("geometry.cleanup", "NetworkError"),
-                         ("geometry.mesher", "MeshError"), ("grids.grid", "GridError")):
+                         ("geometry.mesher", "MeshError"), ("grids.grid", "GridError"),
+                         ("equations.mechanics", "MechanicsSetupError"),
+                         ("initialization.fixed_point", "InitializationError"),
+                         ("discretization.errors", "DiscretizationError")):
         try:
             mod = importlib.import_module(f"refstate_dfm.{module}")
         except ImportError:
@@ -189,11 +196,119 @@ def _mesh_job(scene: Scene, args: argparse.Namespace, extra: dict[str, Any]) -> 
     return summary
 
 
+def _init_job(scene: Scene, args: argparse.Namespace, extra: dict[str, Any], forward: bool) -> dict[str, Any]:
+    """Mesh, discretize, initialize (and run forward); write VTU, figures and summary.json."""
+    from .io.summary import model_summary
+    from .model import build
+
+    out = Path(args.out) if args.out else None
+    _check_out(out)
+    show = sys.stderr.isatty() and not args.json
+    t0 = time.perf_counter()
+    with _stdout_to_stderr(args.json):
+        model = build(scene, quiet=True)
+        with _iteration_display(show, scene.initialization.max_iterations) as on_iteration:
+            init = model.initialize(on_iteration=on_iteration)
+        run = model.run(init.reference) if forward and init.converged else None
+        t = model.timings
+        timings = {"mesh": t.get("mesh", 0.0), "discretize": t.get("discretize", 0.0),
+                   "assemble": t.get("assemble", 0.0), "solve": t.get("solve", 0.0)}
+        timings["total"] = time.perf_counter() - t0
+        if run is not None:
+            timings["run"] = t.get("run", 0.0)
+        summary = model_summary(model, init, timings=timings, run=run)
+        summary.update(extra)
+        if model.mesh_report is not None:
+            summary["cleaning"] = model.mesh_report.cleaning.to_dict()
+        if out is not None:
+            summary["out"] = str(out)
+            _write_outputs(out, summary, _init_writers(model, init, run))
+    return summary
+
+
+def _init_writers(model: Any, init: Any, run: Any) -> list[Callable[[Path], list[Path] | Path]]:
+    from .io.plotting import network_bbox, plot_cell_field, plot_fracture_field, plot_history, plot_mesh
+
+    f = model.fields(init.reference)
+    mdg = model.mdg
+    zoom = network_bbox(mdg.fracture.nodes, pad=0.15) if mdg.fracture.num_cells else None
+    writers: list[Callable[[Path], list[Path] | Path]] = [
+        lambda d: model.export(init.reference, d),
+        lambda d: plot_history(init, d / "initializer.png"),
+        lambda d: plot_mesh(mdg, d / "mesh.png"),
+    ]
+    if "displacement" in f:
+        u = np.linalg.norm(f["displacement"], axis=1)
+        writers.append(lambda d: plot_cell_field(mdg, u, d / "displacement.png", label="|u0| [m]"))
+        if zoom is not None:
+            writers.append(lambda d: plot_cell_field(mdg, u, d / "displacement_zoom.png", label="|u0| [m]",
+                                                     zoom_box=zoom))
+    if "aperture_hydr" in f:
+        writers.append(lambda d: plot_fracture_field(mdg, f["aperture_hydr"], d / "aperture.png",
+                                                     label="hydraulic aperture [m]"))
+    if "fracture_pressure" in f:
+        writers.append(lambda d: plot_fracture_field(mdg, f["fracture_pressure"], d / "fracture_pressure.png",
+                                                     label="fracture pressure [Pa]", cmap="plasma"))
+    if "traction" in f:
+        tn, tt = f["traction"][:, 1], f["traction"][:, 0]
+        mu = model.params.friction
+        tend = np.abs(tt) / np.maximum(mu * np.abs(tn), 1e-300) if mu > 0 else np.zeros_like(tt)
+        writers.append(lambda d: plot_fracture_field(mdg, np.minimum(tend, 1.0), d / "slip_tendency.png",
+                                                     label="slip tendency |t_t| / (mu |t_n|)", cmap="cividis"))
+    if run is not None:
+        writers.append(lambda d: model.export(run.reference, d / "final", run.final.dx))
+    return writers
+
+
+@contextlib.contextmanager
+def _iteration_display(enabled: bool, total: int) -> Iterator[Callable[[Any], None] | None]:
+    """Initializer progress on stderr: iteration, increment, Newton iterations, open/stick/slip."""
+    if not enabled:
+        yield None
+        return
+    from rich.console import Console
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    progress = Progress(TextColumn("initializer"), BarColumn(), TextColumn("{task.description}"),
+                        TimeElapsedColumn(), console=Console(stderr=True), transient=False)
+    with progress:
+        task = progress.add_task("starting", total=total)
+
+        def on_iteration(h: Any) -> None:
+            progress.update(task, advance=1, description=(
+                f"it {h.iteration}: increment {h.increment_norm:.2e}, Newton {h.newton_iterations}, "
+                f"open/stick/slip {h.open}/{h.stick}/{h.slip}"))
+
+        yield on_iteration
+
+
+def _print_init_block(summary: dict[str, Any]) -> None:
+    print(f"initializer ({summary.get('method')}): {'converged' if summary['converged'] else 'NOT converged'}"
+          f" — {summary['stop_reason']}")
+    for it in summary["iterations"]:
+        print(f"  it {it.get('iteration', '')}  increment {it['increment_norm']:.3e}  Newton {it['newton_iterations']}"
+              f"  open/stick/slip {it['open']}/{it['stick']}/{it['slip']}  {it['seconds']:.2f} s")
+    fr = summary["fracture"]
+    for key in ("aperture_mech", "aperture_hydr"):
+        v = fr[key]
+        if v["min"] is not None:
+            print(f"  {key}: min {v['min']:.3e}  median {v['median']:.3e}  max {v['max']:.3e} m")
+    print("dofs: " + ", ".join(f"{k} {v}" for k, v in summary["dofs"].items()))
+    print("timings: " + ", ".join(f"{k} {v:.2f} s" for k, v in summary["timings"].items()))
+    if summary.get("run"):
+        r = summary["run"]
+        print(f"forward run: {r['steps']} steps to t = {r['end_time']:.4g} s, Newton {r['newton_iterations']}")
+    if summary.get("files"):
+        print(f"wrote {', '.join(summary['files'])} to {summary['out']}")
+
+
 def _emit(summary: dict[str, Any], as_json: bool) -> None:
     if as_json:
         from .io.summary import dumps_summary
 
         print(dumps_summary(summary))
+    elif "converged" in summary:
+        _print_init_block(summary)
     else:
         _print_mesh_block(summary)
 
@@ -205,6 +320,20 @@ def _cmd_mesh(args: argparse.Namespace) -> int:
     scene = load_scene(args.scene, overrides=parse_overrides(args.set))
     _emit(_mesh_job(scene, args, {}), args.json)
     return 0
+
+
+def _cmd_init(args: argparse.Namespace) -> int:
+    scene = load_scene(args.scene, overrides=parse_overrides(args.set))
+    summary = _init_job(scene, args, {}, forward=False)
+    _emit(summary, args.json)
+    return 0 if summary["converged"] else 1
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    scene = load_scene(args.scene, overrides=parse_overrides(args.set))
+    summary = _init_job(scene, args, {}, forward=True)
+    _emit(summary, args.json)
+    return 0 if summary["converged"] else 1
 
 
 def demo_scene(overrides: dict[str, Any] | None = None) -> tuple[Scene, str]:
@@ -228,8 +357,9 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     overrides = parse_overrides(args.set)  # validate --set before any data lookup
     _check_out(Path(args.out))
     scene, network = demo_scene(overrides)
-    _emit(_mesh_job(scene, args, {"demo": {"network": network, "stage": "mesh"}}), args.json)
-    return 0
+    summary = _init_job(scene, args, {"demo": {"network": network, "stage": "init"}}, forward=False)
+    _emit(summary, args.json)
+    return 0 if summary["converged"] else 1
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -255,9 +385,24 @@ def build_parser() -> argparse.ArgumentParser:
     common(p, None)
     p.set_defaults(func=_cmd_mesh)
 
-    p = sub.add_parser("demo", help="the Salt Cove example at a modest resolution",
-                       description="Run the Salt Cove scene (h_fracture 2 m, h_far 50 m) and write "
-                                   "figures and summary.json. Currently: the meshing stage.")
+    p = sub.add_parser("init", help="mesh, discretize and run the initializer (X0)",
+                       description="Mesh, discretize the scene's effects, reconstruct the reference "
+                                   "state X0 (fixed point, paper Algorithm 1, or naive); write X0 as "
+                                   "VTU, figures and summary.json.")
+    p.add_argument("scene", metavar="SCENE", help="scene file (TOML)")
+    common(p, None)
+    p.set_defaults(func=_cmd_init)
+
+    p = sub.add_parser("run", help="initializer, then the forward [simulation] schedule",
+                       description="Initialize X0, then run the forward schedule of [simulation] "
+                                   "(implicit Euler, optional injection) from it.")
+    p.add_argument("scene", metavar="SCENE", help="scene file (TOML)")
+    common(p, None)
+    p.set_defaults(func=_cmd_run)
+
+    p = sub.add_parser("demo", help="the Salt Cove initialization at a modest resolution",
+                       description="Initialize the Salt Cove scene (h_fracture 2 m, h_far 50 m) and "
+                                   "write figures and summary.json.")
     common(p, "out")
     p.set_defaults(func=_cmd_demo)
     return parser

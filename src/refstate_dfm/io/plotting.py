@@ -193,11 +193,15 @@ def plot_cell_field(mdg: Any, values: np.ndarray, path: str | os.PathLike[str], 
     fig = Figure(figsize=(6.4, 5.6))
     ax = fig.subplots()
     tri = Triangulation(g.nodes[:, 0], g.nodes[:, 1], g.cell_nodes)
-    pc = ax.tripcolor(tri, facecolors=np.asarray(values, dtype=float), cmap=colormaps[cmap], shading="flat")
+    values = np.asarray(values, dtype=float)
+    view = zoom_box or mdg.box
+    c = g.cell_centers
+    inside = (c[:, 0] >= view[0]) & (c[:, 0] <= view[2]) & (c[:, 1] >= view[1]) & (c[:, 1] <= view[3])
+    lim = (values[inside].min(), values[inside].max()) if inside.any() else (None, None)
+    pc = ax.tripcolor(tri, facecolors=values, cmap=colormaps[cmap], shading="flat", vmin=lim[0], vmax=lim[1])
     fig.colorbar(pc, ax=ax, label=label, shrink=0.85)
     if fr.num_cells:
         ax.add_collection(LineCollection(fr.nodes[fr.cell_nodes], colors="w", linewidths=0.8))
-    view = zoom_box or mdg.box
     ax.set_xlim(view[0], view[2])
     ax.set_ylim(view[1], view[3])
     _style(ax, label)

@@ -82,7 +82,7 @@ def model_summary(model: Any, init: Any, *, timings: Mapping[str, float], run: A
         "stop_reason": init.stop_reason,
         "method": init.method,
         "schedule": {k: list(v) for k, v in init.schedule.items()},
-        "iterations": [{"increment_norm": h.increment_norm, "newton_iterations": h.newton_iterations,
+        "iterations": [{"iteration": h.iteration, "increment_norm": h.increment_norm, "newton_iterations": h.newton_iterations,
                         "open": h.open, "stick": h.stick, "slip": h.slip, "changed": h.changed,
                         "seconds": h.seconds, "increment_norms": h.increment_norms,
                         "parameters": h.parameters} for h in init.history],
