@@ -10,3 +10,5 @@ nav:
   - Fracture flow: fracture_flow.md
   - Mechanics discretization: mechanics_discretization.md
   - Contact mechanics: contact_mechanics.md
+  - The model: model.md
+  - Initialization: initialization.md
