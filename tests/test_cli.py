@@ -209,7 +209,10 @@ def test_demo_on_salt_cove(tmp_path, data_dir):
     assert s["cleaning"]["points"] == 247 and s["cleaning"]["edges"] == 303
     assert s["cleaning"]["crossings"] == 36
     assert s["mesh"]["interface_cells"] == 2 * s["mesh"]["fracture_cells"] > 0
-    for name in ("summary.json", "mesh.png", "network.png", "matrix.vtu", "fractures.vtu"):
+    # the main job: the Salt Cove initialization converges with the fixed-point property
+    assert s["converged"] is True and s["fracture"]["aperture_mech"]["max"] == 0.0
+    for name in ("summary.json", "mesh.png", "network.png", "matrix.vtu", "fractures.vtu",
+                 "initializer.png", "aperture.png", "displacement_zoom.png", "slip_tendency.png"):
         assert (out / name).is_file(), name
 
 

@@ -237,6 +237,10 @@ def _init_writers(model: Any, init: Any, run: Any) -> list[Callable[[Path], list
         lambda d: plot_history(init, d / "initializer.png"),
         lambda d: plot_mesh(mdg, d / "mesh.png"),
     ]
+    if model.mesh_report is not None and getattr(model.mesh_report, "network", None) is not None:
+        from .io.plotting import plot_network
+
+        writers.append(lambda d: plot_network(model.mesh_report.network, d / "network.png", box=mdg.box))
     if "displacement" in f:
         u = np.linalg.norm(f["displacement"], axis=1)
         writers.append(lambda d: plot_cell_field(mdg, u, d / "displacement.png", label="|u0| [m]"))
