@@ -289,14 +289,15 @@ class Model:
         return res
 
     def initial_guess(self, dx_prev: np.ndarray, ref: ReferenceState) -> np.ndarray:
-        """dX_prev, except cells with zero total traction start closed at -t_char (see
-        ``ContactMechanics.solve_step``)."""
+        """dX_prev; from a stress-free start (every contact traction zero) the fractures start
+        closed at -t_char (see ``ContactMechanics.solve_step``)."""
         guess = dx_prev.copy()
         if "lambda" in self.unknowns.names:
             sl = self.unknowns.slice("lambda")
             lam = (ref.get("lambda", sl.stop - sl.start) + dx_prev[sl]).reshape(-1, 2)
             g = guess[sl].reshape(-1, 2)
-            g[np.all(lam == 0.0, axis=1), 1] -= 1.0
+            if np.all(lam == 0.0):  # a stress-free start; open cells of a reference stay open
+                g[:, 1] -= 1.0
             guess[sl] = g.ravel()
         return guess
 

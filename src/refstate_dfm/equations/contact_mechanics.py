@@ -134,11 +134,11 @@ class ContactMechanics:
                    options: NewtonOptions = NewtonOptions(), dx_guess: np.ndarray | None = None) -> NewtonResult:
         """Solve G(dX; dX_prev, X0) = 0 by semi-smooth Newton from ``dx_guess``.
 
-        The default guess is ``dX_prev`` except that fracture cells with zero total traction
-        start closed at one characteristic traction of compression (``lambda = (0, -1)``, as
-        PorePy does): from ``lambda = 0`` the friction bound is zero, every cell would start in
-        the open tangential branch and the first Newton matrix would be singular whenever the
-        blocks can slide.
+        The default guess is ``dX_prev``; from a stress-free start (every contact traction zero)
+        the fractures start closed at one characteristic traction of compression (``lambda =
+        (0, -1)``, as PorePy does): from ``lambda = 0`` the friction bound is zero, every cell
+        would start in the open tangential branch and the first Newton matrix would be singular
+        whenever the blocks can slide. Cells that are open in a nonzero reference stay open.
         """
         start = self.initial_guess(dx_prev, x0) if dx_guess is None else dx_guess
         return newton(lambda x: self.assemble(x, dx_prev, x0, bc_values, body_force, p_f), start, options,
@@ -158,9 +158,9 @@ class ContactMechanics:
         if "lambda" in self.unknowns.names:
             sl = self.unknowns.slice("lambda")
             lam = (x0[sl] + dx_prev[sl]).reshape(-1, 2)
-            zero = np.all(lam == 0.0, axis=1)
             g = guess[sl].reshape(-1, 2)
-            g[zero, 1] -= 1.0
+            if np.all(lam == 0.0):  # a stress-free start; open cells of a reference stay open
+                g[:, 1] -= 1.0
             guess[sl] = g.ravel()
         return guess
 
