@@ -768,7 +768,6 @@ def test_mass_conservation(method: str) -> None:
     r, _ = model.assemble(x, x0)
     parts = model.equations.split(r)
     F = model.fluxes(x)
-    g, fr = ops.mdg.matrix, ops.mdg.fracture
     through_m = abs(ops.div) @ np.abs(F["matrix_mass"])
     through_f = abs(geom.divergence) @ np.abs(F["fracture_mass"]) + ops.mortar_to_fracture @ np.abs(F["interface_mass"])
     local_m = np.abs(parts["matrix_mass"]).max() / through_m.max()

@@ -25,11 +25,11 @@ from .discretization.mpsa import mpsa
 from .discretization.stiffness import isotropic_stiffness
 from .equations import effects as fx
 from .equations.contact_mechanics import ContactParameters, _selector, contact_equations, default_contact_constant
-from .equations.dofs import DofMap, stack
+from .equations.dofs import stack
 from .equations.flow import build_flow_operators, fracture_mass, interface_flux, matrix_darcy_flux, matrix_mass
 from .equations.loads import MechanicsLoads, flow_bc, fluid_model, hydrostatic, mechanics_loads
-from .equations.mechanics import (build_mechanics_operators, face_tractions, floating_blocks,
-                                  interface_force_balance, momentum_balance, rigid_constraints)
+from .equations.mechanics import (build_linear_balance, build_mechanics_operators, floating_blocks,
+                                  rigid_constraints)
 from .grids.mdgrid import MixedDimensionalGrid
 from .scene import Scene
 from .solvers.linear import DirectSolver
@@ -98,6 +98,8 @@ class Model:
             else:
                 disc = mpsa(g, stiff, self.mech_loads.bc)
             self.operators["mechanics"] = build_mechanics_operators(mdg, stiff, self.mech_loads.bc, disc=disc)
+            self.balance = build_linear_balance(self.operators["mechanics"],
+                                                self.operators["biot"].grad_p if "biot" in needed else None)
         if self.flow:
             self.flow_bc = flow_bc(sc, mdg)
             self.operators["flow"] = build_flow_operators(
@@ -145,22 +147,18 @@ class Model:
         Xp = {k: prev[k] + ref.get(k, s) for k, s in zip(U.names, U.sizes)}
         eqs: dict[str, AdArray] = {}
         g = self.mdg.matrix
-        nm, nfc = self.mdg.interface.num_cells, self.mdg.fracture.num_cells
+        nfc = self.mdg.fracture.num_cells
         if self.mech:
             ops = self.operators["mechanics"]
-            bc_u = self.mech_loads.values
-            u_m = X["u_m"] if "u_m" in X else AdArray(np.zeros(2 * nm))
-            pf = None
-            if self.flow:
-                pf = self.operators["biot"].grad_p @ X["p"]
-            t = face_tractions(ops, X["u"], u_m, bc_u, pressure_force=pf)
             # the rigid-mode multipliers are part of the state (the reaction to the discrete torque
             # imbalance of MPSA-W's weak symmetry); the constraints act on the increments
-            eqs["momentum"] = momentum_balance(ops, t, self.mech_loads.body_force, p.t_char, X.get("rigid"))
+            xs = {k: X[k] for k in ("u", "u_m", "p", "lambda", "rigid") if k in X}
+            if self.flow and self.has_fractures:
+                xs["p_f"] = X["p_f"]
+            mom, fb = self.balance.evaluate(xs, self.mech_loads.values, self.mech_loads.body_force, p.t_char)
+            eqs["momentum"] = mom
             if self.has_fractures:
-                lam = X.get("lambda")
-                eqs["force_balance"] = interface_force_balance(ops, t, lam, p.t_char,
-                                                               X["p_f"] if self.flow else None)
+                eqs["force_balance"] = fb
             if self.contact:
                 cp = self.contact_parameters(p)
                 eqs["contact_normal"], eqs["contact_tangential"] = contact_equations(

@@ -168,7 +168,7 @@ def discretize_mpsa_biot(grid: Grid, stiffness, bc, *, alpha=None, eta: float = 
     Returns ``(MechanicsDiscretization, _BiotParts | None)``; use :func:`mpsa` or
     :func:`refstate_dfm.discretization.biot.biot` instead of calling this directly.
     """
-    nc, nf = grid.num_cells, grid.num_faces
+    nc = grid.num_cells
     stiff = _as_stiffness(stiffness, nc)
     dmask, nmask, basis = resolve_vector_bc(bc, grid)
     biot = alpha is not None

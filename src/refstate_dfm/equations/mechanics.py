@@ -214,3 +214,64 @@ def traction_load(mdg: MixedDimensionalGrid, stress: np.ndarray, faces: np.ndarr
 __all__ = ["MechanicsOperators", "MechanicsSetupError", "build_mechanics_operators", "mechanics_bc",
            "rigid_mode_constraints", "floating_blocks", "face_tractions", "momentum_balance",
            "interface_force_balance", "rigid_constraints", "traction_load", "normal_tangent_basis"]
+
+
+@dataclass(frozen=True, eq=False)
+class LinearBalance:
+    """The momentum and force-balance rows as precomputed products (computed once per grid).
+
+    ``momentum = Ms [div (S u + B (g + Pi u_m) + G p) + b] / t_char + Ms C^T mu`` and
+    ``force_balance = Fs [W (S u + B (g + Pi u_m) + G p) + P p_f] / t_char - Fs L lambda``, with
+    ``Ms``/``Fs`` the nondimensionalizing row scales, lambda and the rigid-mode multipliers mu in
+    units of t_char. Precomputing ``div S``, ``div B Pi``, ``W S`` ... avoids a sparse
+    matrix-matrix product per residual evaluation: the linear blocks are constant, only the
+    nonlinear rows are re-evaluated (the same equations as :func:`momentum_balance` and
+    :func:`interface_force_balance`, which the tests compare).
+    """
+
+    physical: tuple[dict[str, sps.csr_matrix], dict[str, sps.csr_matrix]]  # (momentum, force)
+    scaled: tuple[dict[str, sps.csr_matrix], dict[str, sps.csr_matrix]]  # blocks of t_char units
+    bc: tuple[sps.csr_matrix, sps.csr_matrix]
+    momentum_scale: np.ndarray
+
+    def evaluate(self, x: dict[str, AdArray], bc_values: np.ndarray, body_force: np.ndarray | None,
+                 t_char: float) -> tuple[AdArray, AdArray]:
+        """(momentum, force_balance) for the variables present in ``x`` (total values)."""
+        out = []
+        for k in (0, 1):
+            r = _sum_products(self.physical[k], x) + self.bc[k] @ bc_values
+            if k == 0 and body_force is not None:
+                r = r + self.momentum_scale * body_force
+            r = r.scale(1.0 / t_char)
+            nd = _sum_products(self.scaled[k], x)
+            out.append(r if nd is None else r + nd)
+        return out[0], out[1]
+
+
+def _sum_products(ops: dict[str, sps.csr_matrix], x: dict[str, AdArray]) -> AdArray | None:
+    out = None
+    for name, op in ops.items():
+        if name in x:
+            term = op @ x[name]
+            out = term if out is None else out + term
+    return out
+
+
+def build_linear_balance(ops: MechanicsOperators, grad_p: sps.csr_matrix | None = None) -> LinearBalance:
+    """Precompute the products of :class:`LinearBalance` (``grad_p``: Biot pressure force)."""
+    d = ops.disc
+    ms = sps.diags(ops.momentum_scale)
+    fs = sps.diags(ops.force_scale)
+    div_b = (ops.div @ d.bound_stress).tocsr()
+    w_b = (ops.wall_traction @ d.bound_stress).tocsr()
+    mom = {"u": (ms @ ops.div @ d.stress).tocsr(), "u_m": (ms @ div_b @ ops.mortar_to_faces).tocsr()}
+    force = {"u": (fs @ ops.wall_traction @ d.stress).tocsr(),
+             "u_m": (fs @ w_b @ ops.mortar_to_faces).tocsr(),
+             "p_f": (fs @ ops.pressure_to_mortar).tocsr()}
+    if grad_p is not None:
+        mom["p"] = (ms @ ops.div @ grad_p).tocsr()
+        force["p"] = (fs @ ops.wall_traction @ grad_p).tocsr()
+    mom_nd = {} if ops.rigid is None else {"rigid": (ms @ ops.rigid.T).tocsr()}
+    force_nd = {"lambda": (-(fs @ ops.contact_to_mortar)).tocsr()}
+    return LinearBalance(physical=(mom, force), scaled=(mom_nd, force_nd),
+                         bc=((ms @ div_b).tocsr(), (fs @ w_b).tocsr()), momentum_scale=ops.momentum_scale)
