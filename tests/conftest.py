@@ -29,8 +29,8 @@ def repo_root() -> Path:
 
 @pytest.fixture(scope="session")
 def data_dir() -> Path:
-    """The directory with the Salt Cove CSV files; skips the test when it is missing."""
+    """The directory with the Salt Cove CSV files (the test run needs it: a missing copy fails)."""
     path = Path(os.environ["REFSTATE_DFM_DATA"])
     if not (path / "salt_cove_fractures_vertical.csv").is_file():
-        pytest.skip(f"Salt Cove data not found in REFSTATE_DFM_DATA={path}")
+        pytest.fail(f"Salt Cove data not found in REFSTATE_DFM_DATA={path}")
     return path

@@ -288,7 +288,6 @@ def test_idempotent_on_a_messy_network():
     assert clean(perm)[0] == net
 
 
-@pytest.mark.skipif(not SALT_COVE.exists(), reason="Salt Cove data not available")
 def test_salt_cove_numbers():
     box, seg = read_network_csv(SALT_COVE)
     net, rep = clean_network(seg, box, 1e-3)

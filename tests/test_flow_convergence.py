@@ -41,11 +41,9 @@ def delaunay_levels():
 
 
 def gmsh_levels():
-    try:
-        from refstate_dfm.geometry.cleanup import Network
-        from refstate_dfm.geometry.mesher import mesh_network
-    except ImportError:  # pragma: no cover - the mesher is optional here
-        pytest.skip("refstate_dfm.geometry.mesher.mesh_network is not available")
+    from refstate_dfm.geometry.cleanup import Network
+    from refstate_dfm.geometry.mesher import mesh_network
+
     out = []
     for n in LEVELS:
         tm = mesh_network(Network.empty(), (0.0, 0.0, 1.0, 1.0), 1.0 / n, 1.0 / n)

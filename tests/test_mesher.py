@@ -226,7 +226,6 @@ def test_verify_rejects_other_defects():
 
 
 # ---- Salt Cove ---------------------------------------------------------------------------------
-@pytest.mark.skipif(not SALT_COVE.exists(), reason="Salt Cove data not available")
 def test_salt_cove_1m_30m():
     box, seg = read_network_csv(SALT_COVE)
     net, _ = clean_network(seg, box, 1e-3)

@@ -354,12 +354,10 @@ def test_split_fracture_grid_walls_x_t_tips():
     ending on the boundary): walls are Neumann faces; linear pressure with the exact wall
     fluxes as interface data is reproduced, the wall trace is exact, and hydrostatic pressure
     with zero interface flux gives zero flux."""
-    try:
-        from refstate_dfm.geometry.cleanup import clean_network
-        from refstate_dfm.geometry.mesher import mesh_network
-        from refstate_dfm.grids.mdgrid import FRACTURE_WALL, build_mdgrid
-    except ImportError:  # pragma: no cover
-        pytest.skip("mesher / mdgrid not available")
+    from refstate_dfm.geometry.cleanup import clean_network
+    from refstate_dfm.geometry.mesher import mesh_network
+    from refstate_dfm.grids.mdgrid import FRACTURE_WALL, build_mdgrid
+
     box = (0.0, 0.0, 1.0, 1.0)
     segs = np.array([[0.2, 0.2, 0.8, 0.8], [0.2, 0.8, 0.8, 0.2], [0.5, 0.1, 0.5, 0.35],
                      [0.0, 0.6, 0.3, 0.6]])

@@ -88,7 +88,6 @@ def test_network_error_is_value_error():
     assert issubclass(NetworkError, ValueError)
 
 
-@pytest.mark.skipif(not SALT_COVE.exists(), reason="Salt Cove data not available")
 def test_salt_cove_file():
     box, seg = read_network_csv(SALT_COVE)
     assert box.tolist() == [0.0, -4000.0, 1000.0, -3000.0]

@@ -456,8 +456,10 @@ def test_example_scenes_load(repo_root, data_dir):
     assert sc.fractures.file.name == "salt_cove_fractures_vertical.csv"
     assert (sc.mesh.h_fracture, sc.mesh.h_far, sc.fractures.tolerance) == (1.0, 30.0, 1e-3)
     assert sc.effects == Effects()
+    # the paper's runs measured the pore pressure from the top of the domain
+    changed = {"loads.hydrostatic_datum": -3000.0}
     for key, value in DESIGN_DEFAULTS.items():
-        assert get(sc, key) == value, key
+        assert get(sc, key) == changed.get(key, value), key
 
 
 def test_packaged_demo_scene_matches_the_example(repo_root):

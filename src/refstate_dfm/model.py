@@ -291,12 +291,13 @@ class Model:
         closed at -t_char (see ``ContactMechanics.solve_step``)."""
         guess = dx_prev.copy()
         if "lambda" in self.unknowns.names:
-            sl = self.unknowns.slice("lambda")
-            lam = (ref.get("lambda", sl.stop - sl.start) + dx_prev[sl]).reshape(-1, 2)
-            g = guess[sl].reshape(-1, 2)
-            if np.all(lam == 0.0):  # a stress-free start; open cells of a reference stay open
+            sl, sm = self.unknowns.slice("lambda"), self.unknowns.slice("u_m")
+            lam = ref.get("lambda", sl.stop - sl.start) + dx_prev[sl]
+            u_m = ref.get("u_m", sm.stop - sm.start) + dx_prev[sm]
+            if not np.any(lam) and not np.any(u_m):  # stress-free start only
+                g = guess[sl].reshape(-1, 2)
                 g[:, 1] -= 1.0
-            guess[sl] = g.ravel()
+                guess[sl] = g.ravel()
         return guess
 
     def contact_states(self, dx, dx_prev, ref: ReferenceState, params: Parameters | None = None) -> np.ndarray | None:

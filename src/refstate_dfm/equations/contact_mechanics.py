@@ -134,8 +134,8 @@ class ContactMechanics:
                    options: NewtonOptions = NewtonOptions(), dx_guess: np.ndarray | None = None) -> NewtonResult:
         """Solve G(dX; dX_prev, X0) = 0 by semi-smooth Newton from ``dx_guess``.
 
-        The default guess is ``dX_prev``; from a stress-free start (every contact traction zero)
-        the fractures start closed at one characteristic traction of compression (``lambda =
+        The default guess is ``dX_prev``; from a stress-free start (every contact traction and
+        interface displacement zero) the fractures start closed at one characteristic traction of compression (``lambda =
         (0, -1)``, as PorePy does): from ``lambda = 0`` the friction bound is zero, every cell
         would start in the open tangential branch and the first Newton matrix would be singular
         whenever the blocks can slide. Cells that are open in a nonzero reference stay open.
@@ -156,12 +156,11 @@ class ContactMechanics:
     def initial_guess(self, dx_prev: np.ndarray, x0: np.ndarray) -> np.ndarray:
         guess = dx_prev.copy()
         if "lambda" in self.unknowns.names:
-            sl = self.unknowns.slice("lambda")
-            lam = (x0[sl] + dx_prev[sl]).reshape(-1, 2)
-            g = guess[sl].reshape(-1, 2)
-            if np.all(lam == 0.0):  # a stress-free start; open cells of a reference stay open
+            sl, sm = self.unknowns.slice("lambda"), self.unknowns.slice("u_m")
+            if not np.any(x0[sl] + dx_prev[sl]) and not np.any(x0[sm] + dx_prev[sm]):  # stress-free start
+                g = guess[sl].reshape(-1, 2)
                 g[:, 1] -= 1.0
-            guess[sl] = g.ravel()
+                guess[sl] = g.ravel()
         return guess
 
     def increment_scale(self) -> np.ndarray:
