@@ -36,6 +36,12 @@ from .solvers.linear import DirectSolver
 from .solvers.newton import NewtonOptions, NewtonResult, newton
 
 
+#: Fields written to matrix.vtu / fractures.vtu by :meth:`Model.export`.
+MATRIX_FIELDS = ("displacement", "stress", "pressure", "porosity")
+FRACTURE_FIELDS = ("jump", "traction", "aperture_mech", "aperture_hydr", "contact_state", "fracture_pressure",
+                   "fracture_tangent", "fracture_normal")
+
+
 @dataclass(frozen=True)
 class Parameters:
     """Physical and numerical parameters that a schedule may change between steps."""
@@ -448,7 +454,8 @@ class Model:
         return replace(self.params, matrix_source=src), ("matrix", c)
 
     def darcy_flux(self, ref: ReferenceState, dx: np.ndarray | None = None) -> np.ndarray:
-        """Matrix Darcy flux per face (m^3/s per unit depth) of the state X0 + dX."""
+        """Matrix Darcy flux per face of the state X0 + dX, without the mobility 1/mu:
+        ``-K (grad p - rho g) . n |f|`` per unit depth; divide by mu for m^2/s."""
         X = self.state_values(ref, dx)
         vm = X.get("v_m", np.zeros(0))
         q = matrix_darcy_flux(self.operators["flow"], self.fluid, AdArray(X["p"]), AdArray(vm),
@@ -460,11 +467,8 @@ class Model:
         from .io.vtk import write_mdgrid
 
         f = self.fields(ref, dx)
-        nc, nfc = self.mdg.matrix.num_cells, self.mdg.fracture.num_cells
-        cell = {k: v for k, v in f.items() if k not in ("cell_centers",) and np.shape(v)[0] == nc
-                and not k.startswith("fracture_")}
-        frac = {k: v for k, v in f.items() if np.shape(v)[0] == nfc and k not in cell
-                and k not in ("fracture_cell_centers",)} if nfc else None
+        cell = {k: f[k] for k in MATRIX_FIELDS if k in f}
+        frac = {k: f[k] for k in FRACTURE_FIELDS if k in f} if self.has_fractures else None
         return write_mdgrid(self.mdg, out_dir, cell_data=cell, fracture_data=frac)
 
     def dofs(self) -> dict[str, int]:

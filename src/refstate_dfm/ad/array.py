@@ -43,16 +43,17 @@ def _add(a: Block, b: Block) -> Block:
 
 
 def _scale_rows(b: Block, s: np.ndarray) -> Block:
-    """``diag(s) @ b``."""
+    """``diag(s) @ b`` (CSR: scales the data array directly, no format conversion)."""
     if isinstance(b, Diag):
         return Diag(s * b.d)
-    return sps.csr_matrix(b.multiply(s[:, None]))
+    b = sps.csr_matrix(b)
+    return sps.csr_matrix((b.data * np.repeat(s, np.diff(b.indptr)), b.indices, b.indptr), shape=b.shape)
 
 
-def _matmul(op: sps.spmatrix, b: Block) -> sps.csr_matrix:
-    """``op @ b`` for a sparse operator."""
+def _matmul(op: sps.csr_matrix, b: Block) -> sps.csr_matrix:
+    """``op @ b`` for a sparse operator (column scaling in place when ``b`` is diagonal)."""
     if isinstance(b, Diag):
-        return sps.csr_matrix(op.multiply(b.d[None, :]))
+        return sps.csr_matrix((op.data * b.d[op.indices], op.indices, op.indptr), shape=op.shape)
     return (op @ b).tocsr()
 
 

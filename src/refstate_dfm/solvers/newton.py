@@ -131,7 +131,8 @@ def newton(
         t2 = time.perf_counter()
         x_new = x + dx
         r_new, jac_new = fun(x_new)
-        if options.line_search:
+        if options.line_search and rnorm > options.residual_tol:
+            # (below the residual tolerance the Armijo test only sees round-off: full steps)
             while (not np.all(np.isfinite(r_new)) or
                    _rms(residual_scale * r_new) > (1 - options.armijo * step) * rnorm) and step > options.min_step:
                 step *= 0.5
