@@ -326,16 +326,9 @@ def _cmd_mesh(args: argparse.Namespace) -> int:
     return 0
 
 
-def _cmd_init(args: argparse.Namespace) -> int:
+def _cmd_init_or_run(args: argparse.Namespace) -> int:
     scene = load_scene(args.scene, overrides=parse_overrides(args.set))
-    summary = _init_job(scene, args, {}, forward=False)
-    _emit(summary, args.json)
-    return 0 if summary["converged"] else 1
-
-
-def _cmd_run(args: argparse.Namespace) -> int:
-    scene = load_scene(args.scene, overrides=parse_overrides(args.set))
-    summary = _init_job(scene, args, {}, forward=True)
+    summary = _init_job(scene, args, {}, forward=args.command == "run")
     _emit(summary, args.json)
     return 0 if summary["converged"] else 1
 
@@ -389,20 +382,17 @@ def build_parser() -> argparse.ArgumentParser:
     common(p, None)
     p.set_defaults(func=_cmd_mesh)
 
-    p = sub.add_parser("init", help="mesh, discretize and run the initializer (X0)",
-                       description="Mesh, discretize the scene's effects, reconstruct the reference "
-                                   "state X0 (fixed point, paper Algorithm 1, or naive); write X0 as "
-                                   "VTU, figures and summary.json.")
-    p.add_argument("scene", metavar="SCENE", help="scene file (TOML)")
-    common(p, None)
-    p.set_defaults(func=_cmd_init)
-
-    p = sub.add_parser("run", help="initializer, then the forward [simulation] schedule",
-                       description="Initialize X0, then run the forward schedule of [simulation] "
-                                   "(implicit Euler, optional injection) from it.")
-    p.add_argument("scene", metavar="SCENE", help="scene file (TOML)")
-    common(p, None)
-    p.set_defaults(func=_cmd_run)
+    for name, short, long in (
+            ("init", "mesh, discretize and run the initializer (X0)",
+             "Mesh, discretize the scene's effects, reconstruct the reference state X0 (fixed point, "
+             "paper Algorithm 1, or naive); write X0 as VTU, figures and summary.json."),
+            ("run", "initializer, then the forward [simulation] schedule",
+             "Initialize X0, then run the forward schedule of [simulation] (implicit Euler, "
+             "optional injection) from it.")):
+        p = sub.add_parser(name, help=short, description=long)
+        p.add_argument("scene", metavar="SCENE", help="scene file (TOML)")
+        common(p, None)
+        p.set_defaults(func=_cmd_init_or_run)
 
     p = sub.add_parser("demo", help="the Salt Cove initialization at a modest resolution",
                        description="Initialize the Salt Cove scene (h_fracture 2 m, h_far 50 m) and "

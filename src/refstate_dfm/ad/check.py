@@ -40,6 +40,11 @@ def assert_jacobian(fun: Callable[[dict[str, AdArray]], AdArray], values: Mappin
     default eps = 1e-7 agreement to ~1e-6 relative is what a correct Jacobian gives away from kinks.
     """
     jac, fd = fd_jacobian(fun, values, eps)
+    return _compare(jac, fd, rtol, atol)
+
+
+def _compare(jac: np.ndarray, fd: np.ndarray, rtol: float, atol: float) -> float:
+    """Raise naming the worst entry where |AD - FD| > atol + rtol max(|AD|, |FD|)."""
     diff = np.abs(jac - fd)
     bound = atol + rtol * np.maximum(np.abs(jac), np.abs(fd))
     if np.any(diff > bound):
@@ -61,9 +66,4 @@ def assert_system_jacobian(fun: Callable[[np.ndarray], tuple[np.ndarray, "object
         xp[i] += h
         xm[i] -= h
         fd[:, i] = (fun(xp)[0] - fun(xm)[0]) / (2 * h)
-    diff = np.abs(jac - fd)
-    bound = atol + rtol * np.maximum(np.abs(jac), np.abs(fd))
-    if np.any(diff > bound):
-        r, c = np.unravel_index(np.argmax(diff - bound), diff.shape)
-        raise AssertionError(f"Jacobian mismatch at row {r}, column {c}: AD {jac[r, c]!r} vs FD {fd[r, c]!r}")
-    return float(diff.max()) if diff.size else 0.0
+    return _compare(jac, fd, rtol, atol)
