@@ -23,7 +23,7 @@ from scipy.spatial import cKDTree
 import refstate_dfm as rd
 from refstate_dfm.cli import demo_scene
 
-SIZES = {"small": (2.0, 60.0), "large": (1.0, 15.0), "paper": (1.0, 30.0)}
+SIZES = {"small": (2.0, 60.0), "large": (1.0, 11.0), "paper": (1.0, 30.0)}
 
 
 def run(hf: float, hfar: float, schedule: list[float] | None = None):
