@@ -34,3 +34,16 @@ def test_linear_balance_matches_the_operator_products() -> None:
         np.testing.assert_allclose(a.val, b.val, rtol=1e-12, atol=1e-12 * np.abs(b.val).max())
         diff = abs(a.jacobian(cols) - b.jacobian(cols)).max()
         assert diff <= 1e-12 * abs(b.jacobian(cols)).max()
+
+
+def test_residual_without_jacobian_has_the_same_values() -> None:
+    """Line-search trial points evaluate G without derivatives: same numbers."""
+    model = build(load_scene_text(SCENE))
+    rng = np.random.default_rng(2)
+    x = rng.normal(scale=1e-6, size=model.unknowns.total)
+    ref = model.zero_reference().updated(model.hydrostatic_state())
+    full = model.residual(x, 0 * x, ref, 3.0e7)
+    cheap = model.residual(x, 0 * x, ref, 3.0e7, jacobian=False)
+    for name, eq in full.items():
+        np.testing.assert_array_equal(cheap[name].val, eq.val)
+        assert not cheap[name].jac

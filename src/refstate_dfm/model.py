@@ -143,11 +143,12 @@ class Model:
 
     # ------------------------------------------------------------------ residual
     def residual(self, dx: np.ndarray, dx_prev: np.ndarray, ref: ReferenceState, dt: float,
-                 params: Parameters | None = None) -> dict[str, AdArray]:
-        """G(dX; dX_prev, X0) as named AdArray blocks (derivatives with respect to dX)."""
+                 params: Parameters | None = None, jacobian: bool = True) -> dict[str, AdArray]:
+        """G(dX; dX_prev, X0) as named AdArray blocks (derivatives with respect to dX; none
+        when ``jacobian`` is False, which is all a line-search trial point needs)."""
         p = self.params if params is None else params
         U = self.unknowns
-        v = U.ad_variables(dx)
+        v = U.ad_variables(dx) if jacobian else {k: AdArray(a) for k, a in U.split(dx).items()}
         prev = U.split(dx_prev)
         X = {k: v[k] + ref.get(k, s) for k, s in zip(U.names, U.sizes)}
         Xp = {k: prev[k] + ref.get(k, s) for k, s in zip(U.names, U.sizes)}
@@ -286,7 +287,11 @@ class Model:
             r, j = self.assemble(y / d, dx_prev, ref, dt, params)
             return rs * r, (rmat @ j @ cinv).tocsr()
 
-        res = newton(fun, d * start, opts,
+        def residual_only(y):
+            eqs = self.residual(y / d, dx_prev, ref, dt, params, jacobian=False)
+            return rs * np.concatenate([eqs[n].val for n in self.equations.names])
+
+        res = newton(fun, d * start, opts, residual=residual_only,
                      state=lambda y: self.contact_states(y / d, dx_prev, ref, params),
                      describe=self._describe_rows, describe_unknowns=self._describe_cols, solver=self.solver)
         res.x = res.x / d

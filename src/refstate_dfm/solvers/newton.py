@@ -96,13 +96,16 @@ def newton(
     describe: Callable[[np.ndarray], str] | None = None,
     describe_unknowns: Callable[[np.ndarray], str] | None = None,
     solver: DirectSolver | None = None,
+    residual: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> NewtonResult:
     """Solve ``F(x) = 0`` from ``x0``; raise :class:`NewtonError` explaining any failure.
 
     ``describe(rows)`` / ``describe_unknowns(cols)`` turn equation and unknown indices into names
     (e.g. "momentum[cell 17, component 0]") for error messages. ``solver`` reuses a
     :class:`DirectSolver` across Newton solves (a pardiso handle is costly to create).
+    ``residual(x)`` evaluates the residual alone for line-search trial points (default: ``fun``).
     """
+    res_only = residual or (lambda y: fun(y)[0])
     name = describe or (lambda idx: f"indices {np.asarray(idx)[:10].tolist()}")
     name_cols = describe_unknowns or name
     x = np.array(x0, dtype=float, copy=True)
@@ -133,15 +136,15 @@ def newton(
         r_new, jac_new = fun(x_new)
         if options.line_search and rnorm > options.residual_tol:
             # (below the residual tolerance the Armijo test only sees round-off: full steps)
-            while (not np.all(np.isfinite(r_new)) or
-                   _rms(residual_scale * r_new) > (1 - options.armijo * step) * rnorm) and step > options.min_step:
+            trial = r_new
+            while (not np.all(np.isfinite(trial)) or
+                   _rms(residual_scale * trial) > (1 - options.armijo * step) * rnorm) and step > options.min_step:
                 step *= 0.5
+                trial = res_only(x + step * dx)  # trial points need no Jacobian
+            if _rms(residual_scale * trial) > rnorm and np.all(np.isfinite(trial)):
+                step = 1.0  # no sufficient decrease down to min_step: take the full semi-smooth step
+            if step < 1.0:
                 x_new = x + step * dx
-                r_new, jac_new = fun(x_new)
-            if _rms(residual_scale * r_new) > rnorm and np.all(np.isfinite(r_new)):
-                # no sufficient decrease down to min_step: take the full semi-smooth step
-                step = 1.0
-                x_new = x + dx
                 r_new, jac_new = fun(x_new)
         t_asm = time.perf_counter() - t2
         _check_finite(r_new, f"residual after iteration {it}", history, name)
