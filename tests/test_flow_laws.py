@@ -110,8 +110,12 @@ def test_pressure_potential(c: float) -> None:
     # small c tends to the incompressible potential
     small = Fluid(1000.0, 1e-15, 1e5, 1e-3).potential(p)
     np.testing.assert_allclose(small, (p - 1e5) / 1000.0, rtol=1e-7)
-    if c > 0:  # beyond the largest potential: NaN (the Newton line search then backtracks)
-        assert np.isnan(pressure_from_potential(np.array([1.01 / (c * 1000.0)]), 1000.0, c, 1e5)).all()
+    if c > 0:  # near/beyond the largest potential: finite, continued linearly (C1)
+        top = 0.999 / (c * 1000.0)
+        vals = pressure_from_potential(np.array([top * (1 - 1e-9), top, 1.01 / (c * 1000.0)]), 1000.0, c, 1e5)
+        assert np.all(np.isfinite(vals)) and vals[2] > vals[1] > vals[0] > 1e5
+        slope = (vals[2] - vals[1]) / (1.01 / (c * 1000.0) - top)
+        assert slope == pytest.approx(1000.0 * 1000.0, rel=1e-9)  # rho at the continuation point
     assert pressure_potential(2e5, 1000.0, 0.0, 1e5) == pytest.approx(100.0)
 
 

@@ -56,9 +56,10 @@ def pressure_potential(p, rho_ref: float, compressibility: float, p_ref: float):
 def pressure_from_potential(psi, rho_ref: float, compressibility: float, p_ref: float):
     """Inverse of :func:`pressure_potential`: p = p_ref − log(1 − c ρ_ref ψ)/c; dp/dψ = ρ(p).
 
-    Where ψ ≥ 1/(c ρ_ref) no pressure has that potential: the value is NaN there, so a
-    Newton iterate that strays there is rejected by the line search (or reported as
-    non-finite, with the cells named) instead of raising deep inside an assembly.
+    Where ψ approaches 1/(c ρ_ref) the pressure diverges (no pressure has a larger potential).
+    Beyond ``1 - c ρ_ref ψ = 1e-3`` (p - p_ref = 6.9/c, 17 GPa for water: never a physical
+    state) the inverse is continued linearly with its slope there, so a wild Newton iterate
+    gets a huge but finite pressure that the line search rejects, instead of NaN.
     """
     c = float(compressibility)
     sv = psi.val if _is_ad(psi) else np.asarray(psi, dtype=float)
@@ -66,10 +67,12 @@ def pressure_from_potential(psi, rho_ref: float, compressibility: float, p_ref: 
         val, der = p_ref + rho_ref * sv, np.full_like(sv, float(rho_ref))
     else:
         arg = -c * rho_ref * sv
-        bad = arg <= -1.0
-        safe = np.where(bad, 0.0, arg)
-        val = np.where(bad, np.nan, p_ref - np.log1p(safe) / c)
-        der = np.where(bad, np.nan, rho_ref / (1.0 + safe))
+        floor = -1.0 + 1e-3
+        safe = np.maximum(arg, floor)
+        val = p_ref - np.log1p(safe) / c
+        der = rho_ref / (1.0 + safe)
+        beyond = arg < floor
+        val = np.where(beyond, val + der * (sv - (-floor / (c * rho_ref))), val)
     return psi.apply(val, der) if _is_ad(psi) else val
 
 

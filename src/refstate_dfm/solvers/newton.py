@@ -137,8 +137,11 @@ def newton(
         if options.line_search and rnorm > options.residual_tol:
             # (below the residual tolerance the Armijo test only sees round-off: full steps)
             trial = r_new
-            while (not np.all(np.isfinite(trial)) or
-                   _rms(residual_scale * trial) > (1 - options.armijo * step) * rnorm) and step > options.min_step:
+            # a non-finite trial is never accepted: halve down to 1e-12 then; the Armijo
+            # sufficient decrease is sought down to min_step only
+            while ((not np.all(np.isfinite(trial)) and step > 1e-12) or
+                   (np.all(np.isfinite(trial)) and step > options.min_step and
+                    _rms(residual_scale * trial) > (1 - options.armijo * step) * rnorm)):
                 step *= 0.5
                 trial = res_only(x + step * dx)  # trial points need no Jacobian
             if _rms(residual_scale * trial) > rnorm and np.all(np.isfinite(trial)):
