@@ -1,8 +1,23 @@
 site_name: refstate_dfm
 site_description: Consistent reference-state initialization of fractured poromechanics models
 docs_dir: docs
+theme:
+  name: mkdocs
+markdown_extensions:
+  - admonition
+  - tables
+  - toc:
+      permalink: true
+validation:
+  omitted_files: warn
+  absolute_links: warn
+  unrecognized_links: warn
+  anchors: warn
 nav:
   - Home: index.md
+  - Getting started: getting_started.md
+  - Theory (paper equations to code): theory.md
+  - Verification: verification.md
   - Geometry and scene files: geometry_and_scenes.md
   - Network cleaning: cleaning.md
   - Grids: grids.md

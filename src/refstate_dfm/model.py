@@ -153,8 +153,6 @@ class Model:
         X = {k: v[k] + ref.get(k, s) for k, s in zip(U.names, U.sizes)}
         Xp = {k: prev[k] + ref.get(k, s) for k, s in zip(U.names, U.sizes)}
         eqs: dict[str, AdArray] = {}
-        g = self.mdg.matrix
-        nfc = self.mdg.fracture.num_cells
         if self.mech:
             ops = self.operators["mechanics"]
             # the rigid-mode multipliers are part of the state (the reaction to the discrete torque
@@ -177,19 +175,20 @@ class Model:
             fl = self.fluid
             vm = X["v_m"] if "v_m" in X else AdArray(np.zeros(0))
             pf_ = X["p_f"] if "p_f" in X else AdArray(np.zeros(0))
-            phi, phi_prev = self._porosity(v, prev, ref, p)
-            mm = matrix_mass(fops, fl, X["p"], Xp["p"], vm, pf_, phi, phi_prev, dt,
-                             bc_values=self.flow_bc.values, source=p.matrix_source)
-            if p.decouple_flow:  # first guess (paper Remark 4): p is held at p0 + 0
-                mm = v["p"].scale(np.ones(g.num_cells))
-            eqs["matrix_mass"] = mm
+            if p.decouple_flow:  # first guess (paper Remark 5): the pressures are held, dp = 0
+                eqs["matrix_mass"] = v["p"] + 0.0
+            else:
+                phi, phi_prev = self._porosity(v, prev, ref, p)
+                eqs["matrix_mass"] = matrix_mass(fops, fl, X["p"], Xp["p"], vm, pf_, phi, phi_prev, dt,
+                                                 bc_values=self.flow_bc.values, source=p.matrix_source)
             if self.has_fractures:
                 a, a_prev = self._aperture_hydr(v, prev, p)
-                fm = fracture_mass(fops, fl, X["p_f"], Xp["p_f"], a, a_prev, vm, X["p"], dt,
-                                   fracture_bc_values=self.fracture_bc, source=p.fracture_source)
                 if p.decouple_flow:
-                    fm = v["p_f"].scale(np.ones(nfc))
-                eqs["fracture_mass"] = fm
+                    eqs["fracture_mass"] = v["p_f"] + 0.0
+                else:
+                    eqs["fracture_mass"] = fracture_mass(fops, fl, X["p_f"], Xp["p_f"], a, a_prev, vm, X["p"], dt,
+                                                         fracture_bc_values=self.fracture_bc,
+                                                         source=p.fracture_source)
                 eqs["interface_flux"] = interface_flux(fops, fl, vm, X["p"], X["p_f"], a, p.normal_permeability,
                                                        bc_values=self.flow_bc.values)
         return eqs

@@ -1,4 +1,4 @@
-"""Contact complementarity functions (paper eqs. (4i)–(4n); DESIGN §3; METHODS §1.2 E3–E4).
+"""Contact complementarity functions (paper eqs. (4g)–(4l); DESIGN §3; METHODS §1.2 E3–E4).
 
 All tractions are nondimensional (physical traction / characteristic traction) and the
 numerical constant ``c`` is the inverse of a characteristic displacement, so ``c * jump`` is
@@ -17,7 +17,7 @@ OPEN, STICK, SLIP = 0, 1, 2
 
 
 def normal_complementarity(lam_n: AdArray, jump_n: AdArray, gap: AdArray | np.ndarray, c: float) -> AdArray:
-    """C_n = lambda_n + max(0, -lambda_n - c (jump_n - g)) (DESIGN §3, eqs. (4i)–(4k)).
+    """C_n = lambda_n + max(0, -lambda_n - c (jump_n - g)) (DESIGN §3, eqs. (4g)–(4i)).
 
     Closed (the max picks its first argument, also on a tie): ``jump_n = g``; open: ``lambda_n = 0``.
     """
@@ -31,7 +31,7 @@ def friction_bound(lam_n: AdArray, friction: np.ndarray) -> AdArray:
 
 def tangential_complementarity(lam_t: AdArray, slip_increment: AdArray, lam_n: AdArray,
                                friction: np.ndarray, c: float, open_tol: float = 1e-10) -> AdArray:
-    """C_t = (1 - chi)(b tau - max(b, |tau|) lambda_t) + chi lambda_t (eqs. (4l)–(4n)).
+    """C_t = (1 - chi)(b tau - max(b, |tau|) lambda_t) + chi lambda_t (eqs. (4j)–(4l)).
 
     ``tau = lambda_t + c * slip_increment`` is the trial traction, with the slip increment the
     tangential jump's change over the (pseudo) time step; ``chi = 1`` where ``b < open_tol``

@@ -17,7 +17,7 @@ from ..ad import functions as af
 def aperture_mech(jump_n, jump_n0, a_mech0):
     """Mechanical aperture a_mech = a_mech,0 + [u − u0]_n (eq. (2a)).
 
-    Not clipped: it is non-negative by the contact conditions (a_mech − g ≥ 0, eq. (4i)), so a
+    Not clipped: it is non-negative by the contact conditions (a_mech − g ≥ 0, eq. (4g)), so a
     converged contact state never produces a negative value.
     """
     return (jump_n - jump_n0) + a_mech0

@@ -1,4 +1,4 @@
-"""Geomechanical loads and boundary data from a scene (paper eqs. (4o)–(4r); DESIGN §7).
+"""Geomechanical loads and boundary data from a scene (paper eqs. (4m)–(4p); DESIGN §7).
 
 Depth is ``-y`` (y points up, the surface is y = 0). Decisions (see ``docs/model.md``):
 
@@ -26,7 +26,7 @@ from .mechanics import mechanics_bc
 
 
 def bulk_density(scene: Scene) -> float:
-    """rho_b = phi_ref rho_f + (1 - phi_ref) rho_s (paper eq. (4g) at the reference porosity)."""
+    """rho_b = phi_ref rho_f + (1 - phi_ref) rho_s (paper eq. (4e) at the reference porosity)."""
     phi = scene.rock.porosity
     return phi * scene.fluid.density + (1.0 - phi) * scene.rock.density
 

@@ -1,4 +1,4 @@
-"""Momentum balance and interface force balance on the split grid (paper eqs. (4g)–(4h)).
+"""Momentum balance and interface force balance on the split grid (paper eqs. (4e)–(4f)).
 
 Operators are built once per grid (:func:`build_mechanics_operators`); the residual functions
 are pure functions of AdArrays. Conventions (``docs/grids.md``, ``docs/contact_mechanics.md``):
@@ -9,7 +9,7 @@ are pure functions of AdArrays. Conventions (``docs/grids.md``, ``docs/contact_m
 * momentum per cell: ``div T + b |K| = 0``;
 * force balance per interface cell ``m`` of side ``s`` (-1: side 1, whose outward normal is
   +n): ``T_wall = -s |m| (t_char R^T lambda - p_f n)``, i.e. the matrix traction on each wall is
-  the contact traction plus the fracture fluid pressure (eq. (4h), tension positive).
+  the contact traction plus the fracture fluid pressure (eq. (4f), tension positive).
 
 Rows are nondimensionalized: momentum by ``t_char sqrt|K|``, force balance by ``t_char |m|``.
 """
@@ -171,7 +171,7 @@ def face_tractions(ops: MechanicsOperators, u: AdArray, u_m: AdArray, bc_values:
 
 def momentum_balance(ops: MechanicsOperators, traction: AdArray, body_force: np.ndarray | AdArray | None,
                      t_char: float, multipliers: AdArray | None = None) -> AdArray:
-    """div T + b |K| (+ C^T mu) = 0 per cell and component (eq. (4g)), nondimensional.
+    """div T + b |K| (+ C^T mu) = 0 per cell and component (eq. (4e)), nondimensional.
 
     ``body_force`` is the cell-integrated force (2Nc,) in N/m (e.g. rho_b g |K|).
     """
@@ -185,7 +185,7 @@ def momentum_balance(ops: MechanicsOperators, traction: AdArray, body_force: np.
 
 def interface_force_balance(ops: MechanicsOperators, traction: AdArray, lam: AdArray | None,
                             t_char: float, p_f: AdArray | np.ndarray | None = None) -> AdArray:
-    """T_wall + s|m| t_char R^T lambda - s|m| p_f n = 0 per interface cell (eq. (4h))."""
+    """T_wall + s|m| t_char R^T lambda - s|m| p_f n = 0 per interface cell (eq. (4f))."""
     r = ops.wall_traction @ traction
     if lam is not None:
         r = r - ops.contact_to_mortar @ lam * t_char

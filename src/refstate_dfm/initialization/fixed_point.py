@@ -11,9 +11,9 @@ reference X0^(n-1), then X0^(n) = X0^(n-1) + dX (and dX, dX_prev are reset to ze
 or at ``max_iterations`` (``converged = False``). A Newton failure ends the loop with
 ``converged = False`` and the failure as the stop reason; the history is kept either way.
 
-Improved first guess (paper Remark 4): the reference pressure starts hydrostatic and the first
+Improved first guess (paper Remark 5): the reference pressure starts hydrostatic and the first
 iteration's mechanics sees it while the flow equations hold it (``decouple_flow``).
-Schedules (Remark 5): any numeric scene parameter can follow a list over the iterations; the
+Schedules (paper Remark 6, homotopy): any numeric scene parameter can follow a list over the iterations; the
 last value holds afterwards. The naive method keeps X0 = 0 (laws expanded around the stress-free
 state) and solves the loaded problem to equilibrium.
 """
