@@ -187,3 +187,20 @@ def test_salt_cove_coarse_converges_with_the_aperture_property(tmp_path) -> None
     assert np.all(f["aperture_mech"] == 0.0)
     np.testing.assert_array_equal(f["aperture_hydr"], sc.fracture.residual_aperture)
     assert np.all(f["traction"][:, 1] < 0)  # every fracture closed in compression
+
+
+def test_reference_porosity_from_the_reference_stress() -> None:
+    """rock.reference_porosity = "stress": phi0 = phi_ref + alpha^2/K_dr tr(sigma0) + p0/M (eq. 3d)
+    with sigma0, p0 of the reconstructed X0; "given" keeps the field value."""
+    from refstate_dfm.constitutive.matrix import drained_bulk_modulus
+
+    model = build(scene(extra="[rock]\nreference_porosity = \"stress\"\nbiot_alpha = 0.8"))
+    init = model.initialize()
+    assert init.converged, init.stop_reason
+    f = model.fields(init.reference)
+    r = model.scene.rock
+    k = drained_bulk_modulus(r.shear_modulus, r.lame_lambda)
+    expected = r.porosity + r.biot_alpha**2 / k * (f["stress"][:, 0] + f["stress"][:, 1]) + f["pressure"] * model.minv
+    np.testing.assert_allclose(f["porosity"], expected, rtol=1e-12)
+    print(f"\nphi0 from sigma0: {f['porosity'].min():.5f}-{f['porosity'].max():.5f} (stress-free {r.porosity})")
+    assert f["porosity"].max() < r.porosity  # compressive sigma0 closes pores

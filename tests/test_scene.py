@@ -40,6 +40,7 @@ DESIGN_DEFAULTS = {
     "rock.porosity": 1.36e-2,
     "rock.permeability": 4.29e-18,
     "rock.density": 2653.0,
+    "rock.reference_porosity": "given",
     "fracture.friction": 0.6,
     "fracture.dilation_angle": 0.1,
     "fracture.residual_aperture": 1e-4,

@@ -18,7 +18,7 @@ import scipy.sparse as sps
 from .ad import AdArray
 from .ad import functions as af
 from .constitutive.contact import contact_state
-from .constitutive.matrix import biot_modulus_inverse, drained_bulk_modulus
+from .constitutive.matrix import biot_modulus_inverse, drained_bulk_modulus, reference_porosity
 from .constitutive.reference import ReferenceState
 from .discretization.biot import biot
 from .discretization.mpsa import mpsa
@@ -214,11 +214,27 @@ class Model:
         a = np.full(nfc, p.reference_aperture + p.residual_aperture)
         return a, a
 
+    def reference_porosity(self, ref: ReferenceState, p: Parameters | None = None) -> np.ndarray | float:
+        """phi0: the given in-situ porosity, or (``rock.reference_porosity = "stress"``) eq. (3d)
+        phi_ref + alpha^2/K_dr tr(sigma0) + p0/M with sigma0, p0 of the reference state."""
+        p = self.params if p is None else p
+        if self.scene.rock.reference_porosity == "given" or not self.mech:
+            return p.porosity
+        ops = self.operators["mechanics"]
+        X0 = self.state_values(ref)
+        bc = self.mech_loads.values + ops.mortar_to_faces @ X0.get("u_m", np.zeros(ops.mortar_to_faces.shape[1]))
+        sigma0 = ops.disc.stress_cell @ X0["u"] + ops.disc.stress_cell_bound @ bc
+        if self.flow:
+            sigma0 = sigma0 + self.operators["biot"].stress_cell_pressure @ X0["p"]
+        sc = self.scene.rock
+        return reference_porosity(p.porosity, sc.biot_alpha, drained_bulk_modulus(sc.shear_modulus, sc.lame_lambda),
+                                  sigma0.reshape(-1, 3), X0["p"] if self.flow else 0.0, self.minv)
+
     def _porosity(self, v, prev, ref: ReferenceState, p: Parameters):
         """phi = phi0 + [alpha div_h(u - u0) + K_cons (p - p0)]/|K| + (p - p0)/M (eq. (3c))."""
         g = self.mdg.matrix
         vol = g.cell_volumes
-        phi0 = p.porosity
+        phi0 = self.reference_porosity(ref, p)
         if not self.mech:
             return v["p"] * self.minv + phi0, prev["p"] * self.minv + phi0
         b = self.operators["biot"]

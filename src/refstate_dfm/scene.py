@@ -254,6 +254,9 @@ class Rock:
     porosity: float = _spec(1.36e-2, _number(gt=0, lt=1), "-")
     permeability: float = _spec(4.29e-18, _number(gt=0), "m^2")
     density: float = _spec(2653.0, _number(gt=0), "kg/m^3")
+    #: phi0: "given" (= porosity, the in-situ value) or "stress" (from the stress-free
+    #: value ``porosity`` and the reference state: phi_ref + alpha^2/K_dr tr(sigma0) + p0/M, eq. (3d))
+    reference_porosity: str = _spec("given", _choice("given", "stress"))
 
 
 @dataclass(frozen=True)
