@@ -1,0 +1,116 @@
+"""Execute the Salt Cove notebook (examples/salt_cove.py) at the coarse resolution and check the
+numbers it writes to results.json.
+
+The jupytext percent file is converted in memory and executed with nbclient on the ``python3``
+kernel. If that kernel spec is not installed, the same file is run as a script in a subprocess
+(``python -m runpy``-style, via ``runpy.run_path``) with the same environment; the notebook code
+does not depend on IPython.
+"""
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+REPO = Path(__file__).resolve().parents[1]
+NOTEBOOK = REPO / "examples" / "salt_cove.py"
+
+
+def _execute(out_dir: Path, data_dir: Path) -> str:
+    """Run the notebook; return which runner was used."""
+    env = {"SALT_COVE_OUT": str(out_dir), "SALT_COVE_RESOLUTION": "coarse", "REFSTATE_DFM_DATA": str(data_dir),
+           "MPLBACKEND": "Agg"}
+    jupytext = pytest.importorskip("jupytext")
+    nbclient = pytest.importorskip("nbclient")
+    from jupyter_client.kernelspec import KernelSpecManager, NoSuchKernel
+
+    try:
+        KernelSpecManager().get_kernel_spec("python3")
+        have_kernel = True
+    except NoSuchKernel:
+        have_kernel = False
+    if have_kernel:
+        nb = jupytext.read(NOTEBOOK)
+        old = {k: os.environ.get(k) for k in env}
+        os.environ.update(env)
+        try:
+            client = nbclient.NotebookClient(nb, kernel_name="python3", timeout=600,
+                                             resources={"metadata": {"path": str(NOTEBOOK.parent)}})
+            client.execute()
+        finally:
+            for k, v in old.items():
+                if v is None:
+                    os.environ.pop(k, None)
+                else:
+                    os.environ[k] = v
+        return "nbclient"
+    code = f"import runpy; runpy.run_path({str(NOTEBOOK)!r}, run_name='__main__')"
+    subprocess.run([sys.executable, "-c", code], cwd=NOTEBOOK.parent, env={**os.environ, **env}, check=True,
+                   timeout=600)
+    return "runpy"
+
+
+@pytest.fixture(scope="module")
+def results(tmp_path_factory, data_dir):
+    out = tmp_path_factory.mktemp("salt_cove")
+    runner = _execute(out, data_dir)
+    res = json.loads((out / "results.json").read_text())
+    res["_runner"] = runner
+    res["_out"] = str(out)
+    return res
+
+
+def test_figures_written(results):
+    out = Path(results["_out"])
+    for name in ("network.png", "mesh.png", "history.png", "aperture_fixed_point.png", "u0_domain.png",
+                 "slip_tendency.png", "path_dependence.png", "injection_history.png"):
+        assert (out / name).stat().st_size > 1000, name
+    if results["pyvista"]:
+        assert (out / "u0_pyvista.png").stat().st_size > 1000
+
+
+def test_initializer_converges_and_reference_is_consistent(results):
+    assert results["converged"], results["stop_reason"]
+    assert results["stop_reason"] == "converged"
+    assert results["iterations"] <= 10
+    # at the fixed point the laws are expanded around X0: apertures and porosity are the references
+    assert results["a_mech_min"] == 0.0 and results["a_mech_max"] == 0.0
+    assert results["porosity_min"] == pytest.approx(results["porosity_reference"], rel=1e-12)
+    assert results["porosity_max"] == pytest.approx(results["porosity_reference"], rel=1e-12)
+
+
+def test_naive_is_inconsistent(results):
+    if results["naive_converged"]:
+        # the naive porosity is relative to the stress-free state: biased away from phi0
+        phi0 = results["porosity_reference"]
+        assert results["naive_porosity_min"] < phi0 * (1 - 1e-3) or results["naive_porosity_max"] > phi0 * (1 + 1e-3)
+    else:
+        # what the coarse mesh does today: the naive load step loses the contact support
+        assert "newton_failed" in results["naive_stop_reason"]
+
+
+def test_path_dependence_near_exceeds_far(results):
+    assert all(results["path_converged"].values())
+    for mu in ("0.0", "0.5"):
+        row = results["path_dependence"][mu]
+        assert row["u_near"] > row["u_far"]
+        assert row["stress_near"] > 0.0
+        assert row["stress_ratio"] > 5.0, row
+        assert row["traction_rms"] > 0.0
+
+
+def test_surface_datum_reported(results):
+    assert results["datum_p_over_sigma_v"] == pytest.approx(1000.0 / 2653.0)
+    if not results["surface_datum_converged"]:
+        assert "newton_failed" in results["surface_datum_stop_reason"]
+
+
+def test_forward_runs(results):
+    fw = results["forward"]
+    assert fw["rest_max_dx"] < 1e-8 and fw["rest_max_dp"] < 1e-3 and fw["rest_max_du"] < 1e-10
+    dp = fw["injection_dp"]
+    assert dp[0] > 0.0 and all(b > a for a, b in zip(dp, dp[1:]))
