@@ -131,8 +131,10 @@ results.update(converged=bool(init.converged), stop_reason=init.stop_reason, ite
 # **Consistent vs naive.** At the fixed point the constitutive laws are expanded around X0, so
 # the mechanical aperture and the porosity equal their measured reference values
 # (a_mech = reference aperture = 0, phi = phi0) by construction. The naive method keeps X0 = 0
-# and applies the loads at once; its apertures and porosity are then relative to the
-# stress-free state.
+# and applies the loads at once (pressure held hydrostatic in its first step, like the fixed
+# point's first guess); its apertures and porosity are then relative to the stress-free state:
+# the slip accumulated while loading dilates the gap (tan(0.1) |[u]_t|) and opens apertures far
+# beyond the measured residual aperture, and the compaction lowers the porosity.
 
 # %%
 f0 = model.fields(init.reference)
@@ -150,20 +152,19 @@ wall["naive"] = time.perf_counter() - t0
 print(f"naive: converged = {naive.converged} ({naive.stop_reason}), {len(naive.history)} steps")
 results["naive_converged"] = bool(naive.converged)
 results["naive_stop_reason"] = naive.stop_reason
-if naive.converged:
-    fn = model.fields(naive.reference)
-    print(f"naive: a_mech in [{fn['aperture_mech'].min():.3e}, {fn['aperture_mech'].max():.3e}] m, "
-          f"porosity in [{fn['porosity'].min():.5f}, {fn['porosity'].max():.5f}] (reference {r.porosity})")
-    results.update(naive_a_mech_max=float(fn["aperture_mech"].max()), naive_porosity_min=float(fn["porosity"].min()),
-                   naive_porosity_max=float(fn["porosity"].max()))
-    plot_cell_field(mdg, fn["porosity"], out_dir / "porosity_naive.png", label="naive porosity [-]", cmap="viridis")
-    plot_fracture_field(mdg, fn["aperture_mech"], out_dir / "aperture_naive.png", label="naive a_mech [m]")
-else:
-    fn = None
-    print("The naive initialization did not reach an equilibrium on this mesh: its first load step "
-          "(full load at once from X = 0) fails in Newton with the diagnosis above (blocks cut out by "
-          "closed fracture loops, held only by contact). There is therefore no naive state to compare "
-          "apertures and porosity with here; the fixed point converges on the same mesh and loads.")
+assert naive.converged, naive.stop_reason
+fn = model.fields(naive.reference)
+an = fn["aperture_mech"]
+print(f"naive: a_mech min/median/max {an.min():.3e} / {np.median(an):.3e} / {an.max():.3e} m, "
+      f"a_hydr max {fn['aperture_hydr'].max():.3e} m (fixed point: {f0['aperture_hydr'].max():.3e} m everywhere); "
+      f"porosity in [{fn['porosity'].min():.5f}, {fn['porosity'].max():.5f}] (measured {r.porosity}); "
+      f"{np.count_nonzero(an > 0)} of {an.size} fracture cells with a_mech > 0 (shear dilation of the "
+      f"slip measured from the stress-free state)")
+results.update(naive_a_mech_max=float(an.max()), naive_a_mech_median=float(np.median(an)),
+               naive_cells_dilated=int(np.count_nonzero(an > 0)),
+               naive_porosity_min=float(fn["porosity"].min()), naive_porosity_max=float(fn["porosity"].max()))
+plot_cell_field(mdg, fn["porosity"], out_dir / "porosity_naive.png", label="naive porosity [-]", cmap="viridis")
+plot_fracture_field(mdg, fn["aperture_hydr"], out_dir / "aperture_naive.png", label="naive a_hydr [m]")
 plot_fracture_field(mdg, a0, out_dir / "aperture_fixed_point.png", label="fixed-point a_mech [m]")
 
 # %% [markdown]

@@ -84,13 +84,12 @@ def test_initializer_converges_and_reference_is_consistent(results):
 
 
 def test_naive_is_inconsistent(results):
-    if results["naive_converged"]:
-        # the naive porosity is relative to the stress-free state: biased away from phi0
-        phi0 = results["porosity_reference"]
-        assert results["naive_porosity_min"] < phi0 * (1 - 1e-3) or results["naive_porosity_max"] > phi0 * (1 + 1e-3)
-    else:
-        # what the coarse mesh does today: the naive load step loses the contact support
-        assert "newton_failed" in results["naive_stop_reason"]
+    """The naive state (laws around the stress-free state) biases apertures and porosity."""
+    assert results["naive_converged"], results["naive_stop_reason"]
+    phi0 = results["porosity_reference"]
+    assert results["naive_porosity_min"] < phi0 * (1 - 1e-2)  # compaction from the stress-free state
+    assert results["naive_a_mech_max"] > 1e-4  # dilation opens apertures beyond a_res = 1e-4 m
+    assert results["naive_cells_dilated"] > 0
 
 
 def test_path_dependence_near_exceeds_far(results):

@@ -57,7 +57,8 @@ class Parameters:
     c: float
     matrix_source: np.ndarray | None = None  # kg/s per matrix cell
     fracture_source: np.ndarray | None = None  # kg/s per fracture cell
-    decouple_flow: bool = False  # first-guess iteration: mechanics sees p, flow equations p = p_hydro
+    decouple_flow: bool = False  # first-guess step: mechanics sees p, the flow equations hold p
+    held_pressure: dict | None = None  # pressures held when decoupled (default: the reference's)
 
     @classmethod
     def from_scene(cls, scene: Scene) -> "Parameters":
@@ -175,8 +176,9 @@ class Model:
             fl = self.fluid
             vm = X["v_m"] if "v_m" in X else AdArray(np.zeros(0))
             pf_ = X["p_f"] if "p_f" in X else AdArray(np.zeros(0))
-            if p.decouple_flow:  # first guess (paper Remark 5): the pressures are held, dp = 0
-                eqs["matrix_mass"] = v["p"] + 0.0
+            held = p.held_pressure or {}
+            if p.decouple_flow:  # first guess (paper Remark 5): the pressures are held (p = p0 by default)
+                eqs["matrix_mass"] = (X["p"] - held["p"]) if "p" in held else v["p"] + 0.0
             else:
                 phi, phi_prev = self._porosity(v, prev, ref, p)
                 eqs["matrix_mass"] = matrix_mass(fops, fl, X["p"], Xp["p"], vm, pf_, phi, phi_prev, dt,
@@ -184,7 +186,7 @@ class Model:
             if self.has_fractures:
                 a, a_prev = self._aperture_hydr(v, prev, p)
                 if p.decouple_flow:
-                    eqs["fracture_mass"] = v["p_f"] + 0.0
+                    eqs["fracture_mass"] = (X["p_f"] - held["p_f"]) if "p_f" in held else v["p_f"] + 0.0
                 else:
                     eqs["fracture_mass"] = fracture_mass(fops, fl, X["p_f"], Xp["p_f"], a, a_prev, vm, X["p"], dt,
                                                          fracture_bc_values=self.fracture_bc,

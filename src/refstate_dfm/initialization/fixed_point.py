@@ -175,17 +175,30 @@ def initialize(model, *, method: str | None = None, tolerance: float | None = No
 
 
 def _naive(model, tol: float, nmax: int, dt: float, on_iteration) -> InitResult:
-    """X0 = 0 fixed: apply the loads at once and march pseudo time steps to equilibrium."""
+    """X0 = 0 fixed: apply the loads at once and march pseudo time steps to equilibrium.
+
+    As for the fixed point, the first step holds the pressures at the hydrostatic profile while
+    the mechanics (with contact) equilibrates; then the coupled steps follow. The laws stay
+    expanded around the stress-free state throughout.
+    """
     ref = model.zero_reference()
     dx = np.zeros(model.unknowns.total)
     scale = model.increment_scale()
     history: list[InitIteration] = []
     prev_states = None
     out = InitResult(reference=ref, converged=False, stop_reason="max_iterations", history=history, method="naive")
+    held = model.hydrostatic_state()
     for n in range(1, nmax + 1):
         t0 = time.perf_counter()
+        params = model.params
+        guess = None
+        if n == 1 and held:
+            params = replace(params, decouple_flow=True, held_pressure=held)
+            parts = model.unknowns.split(dx.copy())
+            parts.update({k: v.copy() for k, v in held.items()})
+            guess = model.initial_guess(model.unknowns.join(parts), ref)
         try:
-            res = model.solve_step(ref, dt, dx_prev=dx)
+            res = model.solve_step(ref, dt, dx_prev=dx, params=params, dx_guess=guess)
         except NewtonError as e:
             out.stop_reason = f"newton_failed ({e.reason}) in step {n}: {e}"
             out.reference = _naive_reference(model, ref, dx)
