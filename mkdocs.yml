@@ -27,3 +27,4 @@ nav:
   - Contact mechanics: contact_mechanics.md
   - The model: model.md
   - Initialization: initialization.md
+  - Salt Cove: salt_cove.md
