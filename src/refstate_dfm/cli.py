@@ -1,8 +1,8 @@
 """The ``refstate-dfm`` command line (DESIGN §7).
 
 Subcommands: ``mesh SCENE`` (clean, mesh, build the grids), ``init SCENE`` (the initializer),
-``run SCENE`` (initializer, then the forward schedule) and ``demo`` (the Salt Cove
-initialization at a modest resolution). Bad input exits with code 2 and one line
+``run SCENE`` (initializer, then the forward schedule), ``demo`` (the Salt Cove
+initialization at a modest resolution) and ``study accuracy|robustness`` (refstate_dfm.studies). Bad input exits with code 2 and one line
 ``refstate-dfm: error: ...`` on stderr; nothing is written to ``--out`` unless every stage
 succeeded. An initializer that does not converge writes its summary and exits with code 1.
 """
@@ -399,6 +399,18 @@ def build_parser() -> argparse.ArgumentParser:
                                    "write figures and summary.json.")
     common(p, "out")
     p.set_defaults(func=_cmd_demo)
+
+    from .studies import accuracy, robustness
+
+    p = sub.add_parser("study", help="measured studies: accuracy vs cost, robustness of hard cases",
+                       description="Run a study and write its tables and figures.")
+    studies = p.add_subparsers(dest="study", required=True, metavar="STUDY")
+    for module, short in ((accuracy, "what accuracy costs in time (error vs wall time, Pareto front)"),
+                          (robustness, "the named hard cases: converged or failed by name")):
+        name = module.__name__.rsplit(".", 1)[-1]
+        q = studies.add_parser(name, help=short, description=(module.__doc__ or short).strip().splitlines()[0])
+        module.add_arguments(q)
+        q.set_defaults(func=module.main)
     return parser
 
 
