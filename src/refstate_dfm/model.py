@@ -18,7 +18,7 @@ import scipy.sparse as sps
 from .ad import AdArray
 from .ad import functions as af
 from .constitutive.contact import contact_state
-from .constitutive.matrix import biot_modulus_inverse, drained_bulk_modulus, reference_porosity
+from .constitutive.matrix import biot_modulus_inverse, reference_porosity
 from .constitutive.reference import ReferenceState
 from .discretization.biot import biot
 from .discretization.mpsa import mpsa
@@ -30,6 +30,7 @@ from .equations.flow import build_flow_operators, fracture_mass, interface_flux,
 from .equations.loads import MechanicsLoads, flow_bc, fluid_model, hydrostatic, mechanics_loads
 from .equations.mechanics import (build_linear_balance, build_mechanics_operators, floating_blocks,
                                   rigid_constraints)
+from .equations.rock import rock_fields
 from .grids.mdgrid import MixedDimensionalGrid
 from .scene import Scene
 from .solvers.linear import DirectSolver
@@ -93,12 +94,13 @@ class Model:
         self.flow = "flow" in self.effects
         self.contact = "contact" in self.effects
         needed = fx.operators_needed(self.effects)
+        self.rock = rock_fields(sc.rock, g.cell_centers)  # per-cell moduli and permeability
         self.fluid = fluid_model(sc)
         self.gravity = np.array([0.0, -sc.loads.gravity]) if "gravity" in self.effects else np.zeros(2)
         self.mech_loads: MechanicsLoads | None = None
         if self.mech:
             self.mech_loads = mechanics_loads(sc, mdg)
-            stiff = isotropic_stiffness(sc.rock.shear_modulus, sc.rock.lame_lambda, g.num_cells)
+            stiff = isotropic_stiffness(self.rock.shear_modulus, self.rock.lame_lambda, g.num_cells)
             if "biot" in needed:
                 self.operators["biot"] = biot(g, stiff, sc.rock.biot_alpha, self.mech_loads.bc)
                 disc = self.operators["biot"].mechanics
@@ -110,7 +112,7 @@ class Model:
         if self.flow:
             self.flow_bc = flow_bc(sc, mdg)
             self.operators["flow"] = build_flow_operators(
-                mdg, sc.rock.permeability, self.flow_bc,
+                mdg, self.rock.permeability, self.flow_bc,
                 method=sc.solver.discretization, gravity=self.gravity, fracture_dirichlet="matching",
                 fracture_bc_values=None)
             fops = self.operators["flow"]
@@ -120,8 +122,8 @@ class Model:
         self.unknowns, self.equations = fx.layout(self.effects, mdg, num_rigid)
         nfc = mdg.fracture.num_cells
         self._t_sel, self._n_sel = _selector(nfc, 0), _selector(nfc, 1)
-        k_dr = drained_bulk_modulus(sc.rock.shear_modulus, sc.rock.lame_lambda)
-        self.minv = biot_modulus_inverse(sc.rock.biot_alpha, sc.rock.porosity, k_dr) if self.mech else 0.0
+        self.minv = (biot_modulus_inverse(sc.rock.biot_alpha, sc.rock.porosity, self.rock.drained_bulk_modulus)
+                     if self.mech else 0.0)
         # "auto": pypardiso where installed (large systems), else SuperLU; "direct": SuperLU
         self.solver = DirectSolver({"direct": "scipy"}.get(sc.solver.linear_solver, sc.solver.linear_solver))
         self.timings["discretize"] = time.perf_counter() - t0
@@ -229,7 +231,7 @@ class Model:
         if self.flow:
             sigma0 = sigma0 + self.operators["biot"].stress_cell_pressure @ X0["p"]
         sc = self.scene.rock
-        return reference_porosity(p.porosity, sc.biot_alpha, drained_bulk_modulus(sc.shear_modulus, sc.lame_lambda),
+        return reference_porosity(p.porosity, sc.biot_alpha, self.rock.drained_bulk_modulus,
                                   sigma0.reshape(-1, 3), X0["p"] if self.flow else 0.0, self.minv)
 
     def _porosity(self, v, prev, ref: ReferenceState, p: Parameters):

@@ -24,6 +24,8 @@ from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 __all__ = [
     "SceneError",
     "Scene",
@@ -257,6 +259,28 @@ class Rock:
     #: phi0: "given" (= porosity, the in-situ value) or "stress" (from the stress-free
     #: value ``porosity`` and the reference state: phi_ref + alpha^2/K_dr tr(sigma0) + p0/M, eq. (3d))
     reference_porosity: str = _spec("given", _choice("given", "stress"))
+    #: heterogeneity: boxes with their own moduli/permeability (``[[rock.zones]]``, later ones win)
+    zones: tuple[RockZone, ...] = ()
+
+
+#: The matrix properties a ``[[rock.zones]]`` entry may set.
+ZONE_PROPERTIES = ("shear_modulus", "lame_lambda", "permeability")
+
+
+@dataclass(frozen=True)
+class RockZone:
+    """A box ``[xmin, ymin, xmax, ymax]`` of the domain whose cells (by centre) take their own
+    ``shear_modulus``, ``lame_lambda`` and/or ``permeability``; unset properties keep [rock]'s."""
+
+    box: tuple[float, float, float, float] = _spec((0.0, 0.0, 0.0, 0.0), _vector(4), "m")
+    shear_modulus: float | None = _spec(None, _number(gt=0), "Pa")
+    lame_lambda: float | None = _spec(None, _number(gt=0), "Pa")
+    permeability: float | None = _spec(None, _number(gt=0), "m^2")
+
+    def contains(self, points: np.ndarray) -> np.ndarray:
+        """Boolean mask of the (n, 2) ``points`` inside the closed box."""
+        x, y = np.asarray(points, dtype=float).T
+        return (x >= self.box[0]) & (x <= self.box[2]) & (y >= self.box[1]) & (y <= self.box[3])
 
 
 @dataclass(frozen=True)
@@ -504,6 +528,12 @@ def _table_to_dict(name: str, obj: Any) -> dict[str, Any]:
         if obj.schedule:
             d["schedule"] = {k: list(v) for k, v in obj.schedule.items()}
         return d
+    if name == "rock":
+        d = {f.name: getattr(obj, f.name) for f in fields(obj) if f.name != "zones"}
+        if obj.zones:
+            d["zones"] = [{"box": list(z.box), **{k: getattr(z, k) for k in ZONE_PROPERTIES
+                                                  if getattr(z, k) is not None}} for z in obj.zones]
+        return d
     if name == "simulation":
         d = {"end_time": obj.end_time, "time_step": obj.time_step}
         if obj.injection is not None:
@@ -670,6 +700,31 @@ def _parse_initialization(raw: Mapping[str, Any]) -> Initialization:
     return Initialization(**values, schedule=schedule)
 
 
+def _parse_rock(raw: Mapping[str, Any], domain: Domain) -> Rock:
+    values = _parse_simple(Rock, raw, "rock", extra=("zones",))
+    zones_raw = raw.get("zones", [])
+    if not isinstance(zones_raw, (list, tuple)):
+        raise _fail("rock.zones", f"expected a list of tables [[rock.zones]], got {_describe(zones_raw)}")
+    zones = []
+    for i, z in enumerate(zones_raw):
+        where = f"rock.zones[{i}]"
+        if not isinstance(z, Mapping):
+            raise _fail(where, f"expected a table with box and properties, got {_describe(z)}")
+        if "box" not in z:
+            raise _fail(f"{where}.box", "missing: a zone needs box = [xmin, ymin, xmax, ymax]")
+        zone = RockZone(**_parse_simple(RockZone, z, where))
+        if not any(k in z for k in ZONE_PROPERTIES):
+            raise _fail(where, f"sets none of {', '.join(ZONE_PROPERTIES)}")
+        x0, y0, x1, y1 = zone.box
+        if x0 >= x1 or y0 >= y1:
+            raise _fail(f"{where}.box", f"expected [xmin, ymin, xmax, ymax] with xmin < xmax and "
+                                        f"ymin < ymax, got {list(zone.box)}")
+        if x1 < domain.xmin or x0 > domain.xmax or y1 < domain.ymin or y0 > domain.ymax:
+            raise _fail(f"{where}.box", f"{list(zone.box)} does not meet domain.box {list(domain.box)}")
+        zones.append(zone)
+    return Rock(**values, zones=tuple(zones))
+
+
 def _parse_simulation(raw: Mapping[str, Any], domain: Domain) -> Simulation:
     values = _parse_simple(Simulation, raw, "simulation", extra=("injection",))
     sim = Simulation(**values)
@@ -711,7 +766,8 @@ def _build(raw: Mapping[str, Any], *, base_dir: Path, path: Path | None) -> Scen
     effects = _parse_effects(_table(raw, "effects"), fractures.has_fractures)
     check_effects(effects, fractures.has_fractures)
     simple = {name: TABLES[name](**_parse_simple(TABLES[name], _table(raw, name), name))
-              for name in ("rock", "fracture", "fluid", "loads", "solver")}
+              for name in ("fracture", "fluid", "loads", "solver")}
+    simple["rock"] = _parse_rock(_table(raw, "rock"), domain)
     return Scene(
         domain=domain,
         fractures=fractures,
