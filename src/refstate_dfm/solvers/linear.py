@@ -1,7 +1,7 @@
 """Sparse direct linear solvers behind one small interface.
 
 ``"pardiso"`` (pypardiso, MKL) is used by ``"auto"`` where it is installed; ``"scipy"`` (SuperLU
-with the COLAMD column ordering) always works. Nothing outside ``solvers/`` chooses a backend.
+with the COLAMD column ordering, on the row- then column-equilibrated matrix) always works. Nothing outside ``solvers/`` chooses a backend.
 """
 from __future__ import annotations
 
@@ -81,11 +81,23 @@ class DirectSolver:
             raise LinearSolverError(f"matrix is singular: empty rows {empty[:20].tolist()}")
         if self.backend == "pardiso" and a.shape[0] >= self.pardiso_min_size:
             return self._factorize_pardiso(a)
+        # SuperLU's partial pivoting is only as good as the scaling: equilibrate rows, then
+        # columns, to unit max-norm (R A C) y = R b, x = C y. On a Biot matrix with entries over
+        # ~20 decades this takes the error of a solve from ~1e-5 to round-off.
+        r = 1.0 / abs(a).max(axis=1).toarray().ravel()
+        ra = sps.diags(r) @ a
+        cmax = abs(ra).max(axis=0).toarray().ravel()
+        c = 1.0 / np.where(cmax > 0, cmax, 1.0)
         try:
-            lu = spla.splu(a.tocsc(), permc_spec="COLAMD")
+            lu = spla.splu((ra @ sps.diags(c)).tocsc(), permc_spec="COLAMD")
         except RuntimeError as e:  # SuperLU: "Factor is exactly singular"
             raise LinearSolverError(f"scipy SuperLU: {e}") from e
-        return Factorization("scipy", lu.solve)
+
+        def solve(b: np.ndarray) -> np.ndarray:
+            b = np.asarray(b, dtype=np.float64)
+            return (lu.solve(b * r if b.ndim == 1 else b * r[:, None]).T * c).T
+
+        return Factorization("scipy", solve)
 
     def _factorize_pardiso(self, a: sps.csr_matrix) -> Factorization:
         import pypardiso
