@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from scipy.optimize import brentq
 
 from manufactured_mech import rates, refine_uniform
 from refstate_dfm.discretization.bc import ScalarBC
@@ -16,14 +15,8 @@ from refstate_dfm.discretization.mpfa import mpfa
 from refstate_dfm.discretization.stiffness import isotropic_stiffness
 from refstate_dfm.grids.structured import rectangle_triangles
 from refstate_dfm.solvers.linear import solve
-
-
-def box_sides(g, box):
-    x0, y0, x1, y1 = box
-    xf, bnd = g.face_centers, g.boundary_faces
-    tol = 1e-9 * max(x1 - x0, y1 - y0)
-    return (bnd & (xf[:, 0] < x0 + tol), bnd & (xf[:, 0] > x1 - tol),
-            bnd & (xf[:, 1] < y0 + tol), bnd & (xf[:, 1] > y1 - tol))
+from refstate_dfm.verification.analytic import mandel_constants, mandel_exact
+from refstate_dfm.verification.problems import box_sides, mandel
 
 
 # ------------------------------------------------------------------ 1b Terzaghi
@@ -100,76 +93,6 @@ def test_terzaghi():
 
 
 # ------------------------------------------------------------------ 1c Mandel
-MD = dict(a=100.0, b=10.0, lam=1.65e9, mu=2.475e9, S=6.0606e-11, k=9.869e-14, muf=1e-3, F=6e8)
-
-
-def mandel_constants():
-    lam, mu, S, k, muf = (MD[s] for s in ("lam", "mu", "S", "k", "muf"))
-    K = lam + 2 * mu / 3  # drained bulk modulus (3D, as in Cheng & Detournay)
-    nu = lam / (2 * (lam + mu))
-    Ku = K + 1 / S  # alpha = 1
-    B = 1 / (S * Ku)
-    nuu = (3 * Ku - 2 * mu) / (2 * (3 * Ku + mu))
-    cf = 2 * k / muf * B**2 * mu * (1 - nu) * (1 + nuu) ** 2 / (9 * (1 - nuu) * (nuu - nu))
-    c = (1 - nu) / (nuu - nu)
-    roots = np.array([brentq(lambda x: np.tan(x) - c * x, n * np.pi + (1e-9 if n else 1e-6),
-                             n * np.pi + np.pi / 2 - 1e-12) for n in range(400)])
-    return nu, B, nuu, cf, roots
-
-
-def mandel_exact(x, y, t):
-    a, mu, F = MD["a"], MD["mu"], MD["F"]
-    nu, B, nuu, cf, al = mandel_constants()
-    if t == 0:
-        return (np.full(x.shape, F * B * (1 + nuu) / (3 * a)),
-                np.column_stack([F * nuu * x / (2 * mu * a), -F * (1 - nuu) * y / (2 * mu * a)]))
-    E = np.exp(-al**2 * cf * t / a**2)
-    D = al - np.sin(al) * np.cos(al)
-    p = 2 * F * B * (1 + nuu) / (3 * a) * np.sum(
-        (np.sin(al) / D * E)[None] * (np.cos(al[None] * x[:, None] / a) - np.cos(al)[None]), axis=1)
-    sc = np.sum(np.sin(al) * np.cos(al) / D * E)
-    ux = (F * nu / (2 * mu * a) - F * nuu / (mu * a) * sc) * x + F / mu * np.sum(
-        (np.cos(al) / D * E)[None] * np.sin(al[None] * x[:, None] / a), axis=1)
-    uy = (-F * (1 - nu) / (2 * mu * a) + F * (1 - nuu) / (mu * a) * sc) * y
-    return p, np.column_stack([ux, uy])
-
-
-def mandel(h, dt, t_end=50.0):
-    a, b = MD["a"], MD["b"]
-    box = (0.0, 0.0, a, b)
-    g = rectangle_triangles(int(round(a / h)), int(round(b / h)), box=box, perturbation=0.2,
-                            pattern="delaunay", seed=4)
-    nc, nf = g.num_cells, g.num_faces
-    west, east, south, north = box_sides(g, box)
-    # west/south rollers; north: rigid plate = rollers with the exact plate displacement as u_n;
-    # east traction-free and drained
-    bcu = VectorBC.from_faces(g, rollers=west | south | north, neumann=east & ~(south | north))
-    bcp = ScalarBC.from_faces(g, dirichlet_faces=np.flatnonzero(east), neumann_faces=np.flatnonzero(west | south | north))
-    d = biot(g, isotropic_stiffness(MD["mu"], MD["lam"], nc), 1.0, bcu)
-    fl = mpfa(g, MD["k"] / MD["muf"], bcp)
-
-    def gu(t):
-        v = np.zeros((nf, 2))
-        v[north, 0] = mandel_exact(np.array([0.0]), np.array([b]), t)[1][0, 1]  # n = +y on north
-        return v.ravel()
-
-    xc = g.cell_centers
-    p, u = mandel_exact(xc[:, 0], xc[:, 1], 0.0)  # exact undrained state
-    u = u.ravel()
-    st = BiotStepper(d, fl, dt=dt, storage=MD["S"], backend="scipy")
-    t, gprev = 0.0, gu(0.0)
-    for _ in range(int(round(t_end / dt))):
-        t += dt
-        gnew = gu(t)
-        u, p = st.step(u, p, bc_u=gnew, bc_u_prev=gprev, bc_p=np.zeros(nf))
-        gprev = gnew
-    pe, ue = mandel_exact(xc[:, 0], xc[:, 1], t)
-    V = g.cell_volumes
-    ep = np.sqrt(np.sum(V * (p - pe) ** 2) / np.sum(V * pe**2))
-    eu = np.sqrt(np.sum(V[:, None] * (u.reshape(-1, 2) - ue) ** 2) / np.sum(V[:, None] * ue**2))
-    return g, ep, eu
-
-
 def test_mandel():
     nu, B, nuu, cf, _ = mandel_constants()
     assert abs(nu - 0.2) < 1e-12 and abs(B - 0.8333) < 1e-4 and abs(nuu - 0.44) < 1e-4 and abs(cf - 0.4653) < 1e-4
@@ -177,8 +100,9 @@ def test_mandel():
     assert abs(p0[0] - 2.40e6) < 1e3
     print("\n[Mandel] relative L2 errors at t = 50 s")
     for h, dt in [(2.0, 25.0), (1.0, 12.5)]:
-        g, ep, eu = mandel(h, dt)
-        print(f"  h = {h} m ({g.num_cells} cells), dt = {dt} s: p {ep:.3e}, u {eu:.3e}")
+        r = mandel(h, dt)
+        ep, eu = r["p_error"], r["u_error"]
+        print(f"  h = {h} m ({r['grid'].num_cells} cells), dt = {dt} s: p {ep:.3e}, u {eu:.3e}")
         if h == 2.0:
             assert ep < 0.05 and eu < 1e-3
 

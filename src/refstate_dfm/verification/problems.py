@@ -1,0 +1,206 @@
+"""Discrete solves of the verification cases, with their errors against the closed forms and the
+wall time of each stage (``time.perf_counter``): ``mesh``, ``discretize``, ``assemble``,
+``solve`` and ``other`` (total minus the rest).
+
+* VERIFICATION 3a, Sneddon's crack: :func:`solve_crack` (one mesh), :func:`crack_level` (the
+  five crack positions of one level and their geometric-mean error).
+* VERIFICATION 1c, Mandel's problem: :func:`mandel`.
+
+Sneddon setup (as in ``tests/test_sneddon.py``, which asserts its rates). A crack of half-length
+a in the box [-10a, 10a]^2, fluid pressure p0 as ``p_f``, no matrix pressure, contact on
+(friction 0.6). The exact infinite-medium displacement is imposed on the box (Dirichlet): with
+zero displacement at 10a the truncation error ~(a/R)^2 (1.6 % at a/h = 20) would swamp the
+discretization error below h ~ a/10 (docs/contact_mechanics.md). Meshes: gmsh with
+h = h_fracture = a / refinement along the crack, h_far = 20 h and a size gradient 2.5 h/a, so that
+every size halves from one level to the next. One unstructured mesh's error scatters by up to a
+factor 2 with the mesh alignment near the tips, so a level is solved for the five fixed crack
+positions :data:`OFFSETS` (centre shifted by < 0.05a; the exact far field moves with it) and its
+error is the geometric mean. Error: relative L2 norm of the opening over fracture cells farther
+than 0.1a from the tips (cell-length weighted, exact opening at the cell centres).
+
+Mandel setup (VERIFICATION 1c): perturbed Delaunay triangles of size h (seed 4), MPSA-W + MPFA
+(or TPFA) Biot, implicit Euler from the exact undrained state to t = 50 s; west/south rollers,
+north rigid plate (rollers with the exact plate displacement), east traction-free and drained.
+Errors: relative volume-weighted L2 errors of p and u at the final time.
+"""
+from __future__ import annotations
+
+import time
+from typing import Callable
+
+import numpy as np
+
+from ..discretization.bc import ScalarBC
+from ..discretization.biot import BiotStepper, biot
+from ..discretization.mechanics_bc import VectorBC
+from ..discretization.mpfa import mpfa
+from ..discretization.stiffness import isotropic_stiffness
+from ..discretization.tpfa import tpfa
+from ..equations.contact_mechanics import ContactMechanics, ContactParameters, default_contact_constant
+from ..equations.mechanics import build_mechanics_operators, mechanics_bc
+from ..geometry.cleanup import clean_network
+from ..geometry.mesher import mesh_network
+from ..grids.grid import Grid
+from ..grids.mdgrid import FRACTURE_WALL, build_mdgrid
+from ..grids.structured import rectangle_triangles
+from ..solvers.newton import NewtonOptions
+from .analytic import A, E, LAM, MANDEL, MU, P0, mandel_exact, sneddon_displacement, sneddon_opening
+
+STAGES = ("mesh", "discretize", "assemble", "solve", "other")
+
+# ------------------------------------------------------------------ 3a Sneddon
+T_CHAR = 1.0e6
+HALF_WIDTH = 10.0 * A  # box [-10a, 10a]^2: 20a wide
+BOX = (-HALF_WIDTH, -HALF_WIDTH, HALF_WIDTH, HALF_WIDTH)
+OFFSETS = ((0.0, 0.0), (0.0123, 0.0371), (-0.0291, 0.0177), (0.0417, -0.0213), (-0.011, -0.043))
+TIP_EXCLUSION = 0.1  # fraction of a
+
+
+def _split_seconds(total: float, parts: dict[str, float]) -> dict[str, float]:
+    out = {k: float(parts.get(k, 0.0)) for k in STAGES[:-1]}
+    out["other"] = float(total - sum(out.values()))
+    return out
+
+
+def solve_crack(refinement: int, angle_deg: float = 0.0, offset=(0.0, 0.0), contact: bool = True,
+                newton: NewtonOptions = NewtonOptions()) -> dict:
+    """Mesh, discretize and solve one Sneddon crack (VERIFICATION 3a); the opening error,
+    diagnostics and the stage timings (``seconds``)."""
+    t_start = time.perf_counter()
+    h = A / refinement
+    angle = np.deg2rad(angle_deg)
+    t = np.array([np.cos(angle), np.sin(angle)])
+    centre = np.asarray(offset, dtype=float)
+    seg = np.r_[centre - A * t, centre + A * t][None, :]
+    net, _ = clean_network(seg, BOX, 1e-6)
+    mdg = build_mdgrid(mesh_network(net, BOX, h, 20.0 * h, quiet=True, size_gradient=2.5 * h / A), BOX)
+    t_mesh = time.perf_counter()
+    g = mdg.matrix
+    bc = mechanics_bc(mdg, {side: "fixed" for side in ("left", "right", "bottom", "top")})
+    ops = build_mechanics_operators(mdg, isotropic_stiffness(MU, LAM, g.num_cells), bc)
+    params = ContactParameters(friction=0.6, t_char=T_CHAR, contact=contact,
+                               c=default_contact_constant(E, 2.0 * HALF_WIDTH, T_CHAR))
+    cm = ContactMechanics(ops, params)
+    t_disc = time.perf_counter()
+    cm.assemble, t_asm = _timed(cm.assemble)  # every residual/Jacobian evaluation of the Newton solve
+    values = np.zeros((g.num_faces, 2))
+    outer = (mdg.face_side >= 0) & (mdg.face_side < FRACTURE_WALL)
+    xf = g.face_centers[outer] - centre
+    values[outer] = sneddon_displacement(xf[:, 0], xf[:, 1], angle)
+    fr = mdg.fracture
+    res = cm.solve_step(cm.zeros(), cm.zeros(), values.ravel(), p_f=np.full(fr.num_cells, P0), options=newton)
+    sp = cm.split(res.x)
+    jump = (ops.jump @ sp["u_m"]).reshape(-1, 2)
+    s = (fr.cell_centers - centre) @ t
+    exact = sneddon_opening(s)
+    inner = np.abs(s) < (1.0 - TIP_EXCLUSION) * A
+    w = fr.cell_volumes[inner]
+    err = np.sqrt(np.sum(w * (jump[inner, 1] - exact[inner]) ** 2) / np.sum(w * exact[inner] ** 2))
+    out = {
+        "error": float(err), "cells": g.num_cells, "fracture_cells": fr.num_cells,
+        "unknowns": int(cm.unknowns.total), "iterations": res.iterations, "opening": jump[:, 1], "s": s,
+        "lambda_max": float(np.abs(sp["lambda"]).max()) if "lambda" in sp else 0.0,
+        "states": cm.states(res.x, cm.zeros(), cm.zeros()),
+        # the exact tangential jump is zero; same norm as the opening error
+        "tangential_error": float(np.sqrt(np.sum(w * jump[inner, 0] ** 2) / np.sum(w * exact[inner] ** 2))),
+    }
+    out["seconds"] = _split_seconds(time.perf_counter() - t_start, {
+        "mesh": t_mesh - t_start, "discretize": t_disc - t_mesh, "assemble": t_asm[0],
+        "solve": res.seconds_solve})
+    return out
+
+
+def _timed(fun: Callable) -> tuple[Callable, list[float]]:
+    """``fun`` wrapped to add its wall time to the returned one-element accumulator."""
+    acc = [0.0]
+
+    def wrapped(*args, **kwargs):
+        t0 = time.perf_counter()
+        try:
+            return fun(*args, **kwargs)
+        finally:
+            acc[0] += time.perf_counter() - t0
+
+    return wrapped, acc
+
+
+def crack_level(refinement: int, angle_deg: float = 0.0, offsets=OFFSETS, **kwargs) -> dict:
+    """One Sneddon level: :func:`solve_crack` at every crack position in ``offsets``; ``error`` is
+    the geometric mean of their opening errors, ``seconds`` the summed stage timings."""
+    runs = [solve_crack(refinement, angle_deg, off, **kwargs) for off in offsets]
+    errs = np.array([r["error"] for r in runs])
+    return {"refinement": refinement, "runs": runs, "errors": errs,
+            "error": float(np.exp(np.mean(np.log(errs)))),
+            "seconds": {k: float(sum(r["seconds"][k] for r in runs)) for k in STAGES}}
+
+
+# ------------------------------------------------------------------ 1c Mandel
+def box_sides(g: Grid, box) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Boolean masks of the boundary faces on the left, right, bottom and top of ``box``."""
+    x0, y0, x1, y1 = box
+    xf, bnd = g.face_centers, g.boundary_faces
+    tol = 1e-9 * max(x1 - x0, y1 - y0)
+    return (bnd & (xf[:, 0] < x0 + tol), bnd & (xf[:, 0] > x1 - tol),
+            bnd & (xf[:, 1] < y0 + tol), bnd & (xf[:, 1] > y1 - tol))
+
+
+FLOW_DISCRETIZATIONS = {"mpfa": mpfa, "tpfa": tpfa}
+
+
+def mandel(h: float, dt: float, t_end: float = 50.0, *, flow: str = "mpfa", backend: str = "scipy") -> dict:
+    """Mandel's problem (VERIFICATION 1c) on ``h`` triangles with ``dt`` steps to ``t_end``.
+
+    ``flow``: the Darcy discretization ("mpfa" or "tpfa"; mechanics is always MPSA-W).
+    ``backend``: the direct solver (:mod:`refstate_dfm.solvers.linear`); the Biot matrix is
+    factorized once. Returns the grid, ``p_error``, ``u_error``, ``steps`` and ``seconds``.
+    """
+    if flow not in FLOW_DISCRETIZATIONS:
+        raise ValueError(f"flow discretization {flow!r} is not one of {tuple(FLOW_DISCRETIZATIONS)}")
+    t_start = time.perf_counter()
+    a, b = MANDEL["a"], MANDEL["b"]
+    box = (0.0, 0.0, a, b)
+    g = rectangle_triangles(int(round(a / h)), int(round(b / h)), box=box, perturbation=0.2,
+                            pattern="delaunay", seed=4)
+    t_mesh = time.perf_counter()
+    nc, nf = g.num_cells, g.num_faces
+    west, east, south, north = box_sides(g, box)
+    # west/south rollers; north: rigid plate = rollers with the exact plate displacement as u_n;
+    # east traction-free and drained
+    bcu = VectorBC.from_faces(g, rollers=west | south | north, neumann=east & ~(south | north))
+    bcp = ScalarBC.from_faces(g, dirichlet_faces=np.flatnonzero(east), neumann_faces=np.flatnonzero(west | south | north))
+    d = biot(g, isotropic_stiffness(MANDEL["mu"], MANDEL["lam"], nc), 1.0, bcu)
+    fl = FLOW_DISCRETIZATIONS[flow](g, MANDEL["k"] / MANDEL["muf"], bcp)
+    t_disc = time.perf_counter()
+
+    def gu(t):
+        v = np.zeros((nf, 2))
+        v[north, 0] = mandel_exact(np.array([0.0]), np.array([b]), t)[1][0, 1]  # n = +y on north
+        return v.ravel()
+
+    xc = g.cell_centers
+    p, u = mandel_exact(xc[:, 0], xc[:, 1], 0.0)  # exact undrained state
+    u = u.ravel()
+    t0 = time.perf_counter()
+    st = BiotStepper(d, fl, dt=dt, storage=MANDEL["S"], backend=backend)
+    t_asm = time.perf_counter() - t0
+    t_sol = 0.0
+    t, gprev = 0.0, gu(0.0)
+    steps = int(round(t_end / dt))
+    for _ in range(steps):
+        t += dt
+        gnew = gu(t)
+        t0 = time.perf_counter()
+        rhs = st.rhs(u, p, bc_u=gnew, bc_u_prev=gprev, bc_p=np.zeros(nf))
+        t1 = time.perf_counter()
+        u, p = st.solve(rhs)  # the first call factorizes
+        t_asm += t1 - t0
+        t_sol += time.perf_counter() - t1
+        gprev = gnew
+    pe, ue = mandel_exact(xc[:, 0], xc[:, 1], t)
+    V = g.cell_volumes
+    ep = np.sqrt(np.sum(V * (p - pe) ** 2) / np.sum(V * pe**2))
+    eu = np.sqrt(np.sum(V[:, None] * (u.reshape(-1, 2) - ue) ** 2) / np.sum(V[:, None] * ue**2))
+    seconds = _split_seconds(time.perf_counter() - t_start, {
+        "mesh": t_mesh - t_start, "discretize": t_disc - t_mesh, "assemble": t_asm, "solve": t_sol})
+    return {"grid": g, "p_error": float(ep), "u_error": float(eu), "steps": steps,
+            "unknowns": 3 * nc, "seconds": seconds}
