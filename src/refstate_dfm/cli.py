@@ -218,6 +218,12 @@ def _init_job(scene: Scene, args: argparse.Namespace, extra: dict[str, Any], for
             timings["run"] = t.get("run", 0.0)
         summary = model_summary(model, init, timings=timings, run=run)
         summary.update(extra)
+        if getattr(args, "diagnostics", False):  # Jacobian scaling at X0 (solvers.diagnostics)
+            from .solvers.diagnostics import scaling_report
+
+            rep = scaling_report(model, init.reference, scene.initialization.pseudo_time_step)
+            summary["diagnostics"] = rep.to_dict()
+            print(rep.table(), file=sys.stderr if args.json else sys.stdout)
         if model.mesh_report is not None:
             summary["cleaning"] = model.mesh_report.cleaning.to_dict()
         if out is not None:
@@ -320,14 +326,20 @@ def _emit(summary: dict[str, Any], as_json: bool) -> None:
 # --------------------------------------------------------------------------------------------
 # subcommands
 # --------------------------------------------------------------------------------------------
+def _overrides(args: argparse.Namespace) -> dict[str, Any]:
+    """The scene overrides of ``--preset`` and ``--set`` (later ones win)."""
+    preset = {"mesh.preset": args.preset} if getattr(args, "preset", None) else {}
+    return {**preset, **parse_overrides(args.set)}
+
+
 def _cmd_mesh(args: argparse.Namespace) -> int:
-    scene = load_scene(args.scene, overrides=parse_overrides(args.set))
+    scene = load_scene(args.scene, overrides=_overrides(args))
     _emit(_mesh_job(scene, args, {}), args.json)
     return 0
 
 
 def _cmd_init_or_run(args: argparse.Namespace) -> int:
-    scene = load_scene(args.scene, overrides=parse_overrides(args.set))
+    scene = load_scene(args.scene, overrides=_overrides(args))
     summary = _init_job(scene, args, {}, forward=args.command == "run")
     _emit(summary, args.json)
     return 0 if summary["converged"] else 1
@@ -351,7 +363,14 @@ def demo_scene(overrides: dict[str, Any] | None = None) -> tuple[Scene, str]:
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
-    overrides = parse_overrides(args.set)  # validate --set before any data lookup
+    overrides = _overrides(args)  # validate --set before any data lookup
+    if args.preset:  # the preset's values replace the demo resolution; --set still wins
+        from .presets import preset_overrides
+
+        try:
+            overrides = {**preset_overrides(args.preset), **overrides}
+        except KeyError:
+            pass  # an unknown name is reported by the scene parser (mesh.preset)
     _check_out(Path(args.out))
     scene, network = demo_scene(overrides)
     summary = _init_job(scene, args, {"demo": {"network": network, "stage": "init"}}, forward=False)
@@ -374,6 +393,9 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("--json", action="store_true", help="print only the JSON summary on stdout")
         p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                        help="override a scene key, e.g. --set mesh.h_fracture=2 (repeatable)")
+        p.add_argument("--preset", metavar="NAME", default=None,
+                       help="accuracy preset fast | balanced | accurate (mesh sizes and tolerances; "
+                            "replaces the scene file's values, --set wins over it)")
 
     p = sub.add_parser("mesh", help="clean the network, mesh it and build the split grids",
                        description="Clean the fracture network, mesh with gmsh, build the split "
@@ -391,6 +413,8 @@ def build_parser() -> argparse.ArgumentParser:
              "optional injection) from it.")):
         p = sub.add_parser(name, help=short, description=long)
         p.add_argument("scene", metavar="SCENE", help="scene file (TOML)")
+        p.add_argument("--diagnostics", action="store_true",
+                       help="Jacobian scaling diagnostics at X0 (block magnitudes, condition estimates)")
         common(p, None)
         p.set_defaults(func=_cmd_init_or_run)
 

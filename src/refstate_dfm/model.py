@@ -60,6 +60,8 @@ class Parameters:
     fracture_source: np.ndarray | None = None  # kg/s per fracture cell
     decouple_flow: bool = False  # first-guess step: mechanics sees p, the flow equations hold p
     held_pressure: dict | None = None  # pressures held when decoupled (default: the reference's)
+    load_factor: float = 1.0  # scales the mechanical boundary data and body force (load ramping)
+    contact_branch: np.ndarray | None = None  # per fracture cell: -1 free, else forced 0/1/2 (cycling guard)
 
     @classmethod
     def from_scene(cls, scene: Scene) -> "Parameters":
@@ -163,14 +165,17 @@ class Model:
             xs = {k: X[k] for k in ("u", "u_m", "p", "lambda", "rigid") if k in X}
             if self.flow and self.has_fractures:
                 xs["p_f"] = X["p_f"]
-            mom, fb = self.balance.evaluate(xs, self.mech_loads.values, self.mech_loads.body_force, p.t_char)
+            bcv, bf = self.mech_loads.values, self.mech_loads.body_force
+            if p.load_factor != 1.0:  # load ramping (initializer): boundary data and body force scaled
+                bcv, bf = bcv * p.load_factor, None if bf is None else bf * p.load_factor
+            mom, fb = self.balance.evaluate(xs, bcv, bf, p.t_char)
             eqs["momentum"] = mom
             if self.has_fractures:
                 eqs["force_balance"] = fb
             if self.contact:
                 cp = self.contact_parameters(p)
                 eqs["contact_normal"], eqs["contact_tangential"] = contact_equations(
-                    ops, cp, X["lambda"], v["u_m"], prev["u_m"], self._t_sel, self._n_sel)
+                    ops, cp, X["lambda"], v["u_m"], prev["u_m"], self._t_sel, self._n_sel, p.contact_branch)
             if "rigid" in v:
                 eqs["rigid"] = rigid_constraints(ops, v["u"])
         if self.flow:
@@ -283,36 +288,82 @@ class Model:
                 s[k][:] = 1.0
         return self.unknowns.join(s)
 
+    def newton_options(self) -> NewtonOptions:
+        """Newton options of ``[solver]`` (tolerances, iterations, line_search, freeze_after)."""
+        s = self.scene.solver
+        return NewtonOptions(residual_tol=s.newton_tolerance, increment_tol=s.newton_tolerance,
+                             max_iterations=s.max_newton_iterations, line_search=s.line_search,
+                             freeze_after=s.freeze_after)
+
+    def newton_scaling(self, dx, dx_prev, ref: ReferenceState, dt: float,
+                       params: Parameters | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(D, R): unknown scaling (``increment_scale``) and row equilibration of ``J D^-1`` at ``dx``.
+
+        Newton works on nondimensional unknowns y = D x (displacements in u_char, pressures in
+        t_char, ...) and equilibrated rows R (from the Jacobian at the start point, so
+        deterministic): it solves R G(D^-1 y) = 0 (also used by ``solvers.diagnostics``)."""
+        d = self.increment_scale()
+        _, jac0 = self.assemble(dx, dx_prev, ref, dt, params)
+        return d, self.row_scale((jac0 @ sps.diags(1.0 / d)).tocsr())
+
+    def pressure_step_limit(self, ref: ReferenceState, d: np.ndarray) -> "object | None":
+        """Line-search constraint (scaled unknowns y = D dx): the largest step in (0, 1] keeping
+        every pressure where the density law exp(c_f (p - p_ref)) is valid, |c_f (p - p_ref)| <= 10
+        (22 GPa for water), and changing it by at most 1/c_f per iteration; None without flow."""
+        if not self.flow or self.fluid.compressibility == 0.0:
+            return None
+        cf, pref = self.fluid.compressibility, self.fluid.pressure_ref
+        idx = np.concatenate([np.arange(self.unknowns.slice(k).start, self.unknowns.slice(k).stop)
+                              for k in ("p", "p_f") if k in self.unknowns.names])
+        p0 = np.concatenate([ref.get(k, self.unknowns.slice(k).stop - self.unknowns.slice(k).start)
+                             for k in ("p", "p_f") if k in self.unknowns.names])
+        lim = 10.0 / cf
+
+        def limit(y: np.ndarray, dy: np.ndarray) -> float:
+            p = p0 + y[idx] / d[idx]
+            dp = dy[idx] / d[idx]
+            step = 1.0
+            big = np.abs(dp) > 1.0 / cf
+            if np.any(big):
+                step = min(step, float(np.min(1.0 / (cf * np.abs(dp[big])))))
+            end = p + step * dp - pref
+            out = np.abs(end) > lim
+            if np.any(out):  # largest s with |p - p_ref + s dp| <= lim where the iterate is inside
+                room = np.where(dp[out] > 0, lim - (p[out] - pref), -lim - (p[out] - pref)) / dp[out]
+                step = min(step, float(np.min(np.clip(room, 0.0, 1.0))))
+            return step
+
+        return limit
+
     def solve_step(self, ref: ReferenceState, dt: float, dx_prev: np.ndarray | None = None,
                    dx_guess: np.ndarray | None = None, params: Parameters | None = None,
                    options: NewtonOptions | None = None) -> NewtonResult:
         """Solve G(dX; dX_prev, X0) = 0 for one (pseudo) time step by semi-smooth Newton."""
         dx_prev = np.zeros(self.unknowns.total) if dx_prev is None else dx_prev
         start = self.initial_guess(dx_prev, ref) if dx_guess is None else dx_guess
-        opts = options or NewtonOptions(residual_tol=self.scene.solver.newton_tolerance,
-                                        increment_tol=self.scene.solver.newton_tolerance,
-                                        max_iterations=self.scene.solver.max_newton_iterations)
-        # Newton works on nondimensional unknowns y = D x (D = increment_scale: displacements
-        # in u_char, pressures in t_char, ...) and equilibrated rows R (from the Jacobian at the
-        # start point, so deterministic): it solves R G(D^-1 y) = 0. The scaled residual then
-        # reads as the size of the correction still needed, in those units.
-        d = self.increment_scale()
+        opts = options or self.newton_options()
+        # scaled residual = size of the correction still needed, in the units of D
+        d, rs = self.newton_scaling(start, dx_prev, ref, dt, params)
         cinv = sps.diags(1.0 / d)
-        _, jac0 = self.assemble(start, dx_prev, ref, dt, params)
-        rs = self.row_scale((jac0 @ cinv).tocsr())
         rmat = sps.diags(rs)
+        base = self.params if params is None else params
+        cur = {"p": base}
+
+        def freeze(branches: np.ndarray) -> None:  # hook of Newton's state-cycling guard
+            cur["p"] = replace(base, contact_branch=branches.copy() if np.any(branches >= 0) else None)
 
         def fun(y):
-            r, j = self.assemble(y / d, dx_prev, ref, dt, params)
+            r, j = self.assemble(y / d, dx_prev, ref, dt, cur["p"])
             return rs * r, (rmat @ j @ cinv).tocsr()
 
         def residual_only(y):
-            eqs = self.residual(y / d, dx_prev, ref, dt, params, jacobian=False)
+            eqs = self.residual(y / d, dx_prev, ref, dt, cur["p"], jacobian=False)
             return rs * np.concatenate([eqs[n].val for n in self.equations.names])
 
         res = newton(fun, d * start, opts, residual=residual_only,
                      state=lambda y: self.contact_states(y / d, dx_prev, ref, params),
-                     describe=self._describe_rows, describe_unknowns=self._describe_cols, solver=self.solver)
+                     describe=self._describe_rows, describe_unknowns=self._describe_cols, solver=self.solver,
+                     freeze=freeze if self.contact else None, step_limit=self.pressure_step_limit(ref, d))
         res.x = res.x / d
         return res
 

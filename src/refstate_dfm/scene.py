@@ -227,10 +227,13 @@ class Fractures:
 
 @dataclass(frozen=True)
 class Mesh:
-    """Target element sizes near the fractures and far from them (m)."""
+    """Target element sizes near the fractures and far from them (m), and the accuracy preset
+    (``"fast"``, ``"balanced"``, ``"accurate"``; ``"none"``: no preset) whose mesh sizes and
+    tolerances fill in keys the scene does not set (:mod:`refstate_dfm.presets`)."""
 
     h_fracture: float = _spec(1.0, _number(gt=0), "m")
     h_far: float = _spec(30.0, _number(gt=0), "m")
+    preset: str = _spec("none", _choice("none", "fast", "balanced", "accurate"))
 
 
 @dataclass(frozen=True)
@@ -406,6 +409,8 @@ class Initialization:
     max_iterations: int = _spec(30, _integer(ge=1))
     pseudo_time_step: float = _spec(31557600.0, _number(gt=0), "s")
     improved_first_guess: bool = _spec(True, _boolean)
+    max_step_cuts: int = _spec(6, _integer(ge=0))  # pseudo-time-step / load cuts in a row after a failure
+    step_growth: float = _spec(2.0, _number(gt=1))  # growth after a success, back to the scene step
     schedule: dict[str, tuple[float, ...]] = field(default_factory=dict)
 
     def value(self, key: str, iteration: int, default: float) -> float:
@@ -428,6 +433,8 @@ class Solver:
     contact_constant_scale: float = _spec(1.0, _number(gt=0), "-")
     discretization: str = _spec("mpfa", _choice("mpfa", "tpfa"))
     tangential_form: str = _spec("return_map", _choice("return_map", "complementarity"))
+    line_search: bool = _spec(True, _boolean)  # Armijo backtracking in Newton
+    freeze_after: int = _spec(3, _integer(ge=0))  # state-cycling guard: freeze after k changes (0 off)
 
 
 @dataclass(frozen=True)
@@ -850,7 +857,9 @@ def _load(raw: Mapping[str, Any], overrides: Mapping[str, Any] | None, *, base_d
           path: Path | None, source: str | None) -> Scene:
     overrides = dict(overrides or {})
     try:
-        return _build(_apply_overrides(raw, overrides), base_dir=base_dir, path=path)
+        from .presets import apply_preset  # [mesh] preset / --preset: fills keys not set explicitly
+
+        return _build(apply_preset(_apply_overrides(raw, overrides), raw, overrides), base_dir=base_dir, path=path)
     except SceneError as e:
         raise _with_source(e, source, overrides) from None
 

@@ -63,6 +63,7 @@ class ContactMechanics:
 
     def __post_init__(self) -> None:
         self._solver = None
+        self.forced: np.ndarray | None = None  # per-cell forced contact branch (Newton cycling guard)
         mdg = self.ops.mdg
         nc, nm, nfc = mdg.matrix.num_cells, mdg.interface.num_cells, mdg.fracture.num_cells
         if self.params.tangential_form not in ("complementarity", "return_map"):
@@ -107,7 +108,8 @@ class ContactMechanics:
             "force_balance": interface_force_balance(self.ops, t, lam, p.t_char, p_f),
         }
         if lam is not None:
-            cn, ct = contact_equations(self.ops, p, lam, v["u_m"], prev["u_m"], self._t_sel, self._n_sel)
+            cn, ct = contact_equations(self.ops, p, lam, v["u_m"], prev["u_m"], self._t_sel, self._n_sel,
+                                       self.forced)
             out["contact_normal"], out["contact_tangential"] = cn, ct
         if "rigid" in v:
             out["rigid"] = rigid_constraints(self.ops, v["u"])
@@ -141,11 +143,18 @@ class ContactMechanics:
         whenever the blocks can slide. Cells that are open in a nonzero reference stay open.
         """
         start = self.initial_guess(dx_prev, x0) if dx_guess is None else dx_guess
-        return newton(lambda x: self.assemble(x, dx_prev, x0, bc_values, body_force, p_f), start, options,
-                      increment_scale=self.increment_scale(),
-                      state=lambda x: self.states(x, dx_prev, x0),
-                      describe=self.describe_equations, describe_unknowns=self.describe,
-                      solver=self._direct_solver(options.linear_solver))
+
+        def freeze(branches: np.ndarray) -> None:  # the state-cycling guard's hook
+            self.forced = branches if np.any(branches >= 0) else None
+
+        try:
+            return newton(lambda x: self.assemble(x, dx_prev, x0, bc_values, body_force, p_f), start, options,
+                          increment_scale=self.increment_scale(),
+                          state=lambda x: self.states(x, dx_prev, x0),
+                          describe=self.describe_equations, describe_unknowns=self.describe,
+                          solver=self._direct_solver(options.linear_solver), freeze=freeze)
+        finally:
+            self.forced = None
 
     def _direct_solver(self, backend: str) -> DirectSolver:
         """One reusable solver per problem (a pardiso handle is costly to create)."""
@@ -193,23 +202,26 @@ class ContactMechanics:
 
 
 def contact_equations(ops: MechanicsOperators, p: ContactParameters, lam: AdArray, du_m: AdArray,
-                      du_m_prev: np.ndarray, t_sel: sps.csr_matrix, n_sel: sps.csr_matrix
-                      ) -> tuple[AdArray, AdArray]:
+                      du_m_prev: np.ndarray, t_sel: sps.csr_matrix, n_sel: sps.csr_matrix,
+                      forced: np.ndarray | None = None) -> tuple[AdArray, AdArray]:
     """(C_n, C_t) per fracture cell from the total traction ``lam`` (nondimensional) and the
-    interface displacement increments over the reference ``du_m`` (and at the previous step)."""
+    interface displacement increments over the reference ``du_m`` (and at the previous step).
+
+    ``forced`` (per fracture cell, -1 free, else 0 open / 1 stick / 2 slip) selects the branch
+    of frozen cells (the Newton state-cycling guard); ``None``: all free."""
     jump = ops.jump @ du_m  # [u - u0] in the local frame
     jump_t, jump_n = t_sel @ jump, n_sel @ jump
     slip = jump_t - t_sel @ (ops.jump @ du_m_prev)
     lam_t, lam_n = t_sel @ lam, n_sel @ lam
     gap = af.abs(jump_t) * np.tan(p.dilation_angle) if p.dilation else np.zeros(jump_n.val.size)
     a_mech = jump_n + p.reference_aperture
-    cn = normal_complementarity(lam_n, a_mech, gap, p.c)
+    cn = normal_complementarity(lam_n, a_mech, gap, p.c, forced=forced)
     if not p.friction_on:
         ct = lam_t
     elif p.tangential_form == "return_map":
-        ct = tangential_return_map(lam_t, slip, lam_n, p.friction, p.c)
+        ct = tangential_return_map(lam_t, slip, lam_n, p.friction, p.c, forced=forced)
     else:
-        ct = tangential_complementarity(lam_t, slip, lam_n, p.friction, p.c, p.open_tol)
+        ct = tangential_complementarity(lam_t, slip, lam_n, p.friction, p.c, p.open_tol, forced=forced)
     return cn, ct
 
 

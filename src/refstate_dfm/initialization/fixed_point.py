@@ -8,8 +8,19 @@ reference X0^(n-1), then X0^(n) = X0^(n-1) + dX (and dX, dX_prev are reset to ze
 2. Newton needed at most one iteration from dX = 0, and
 3. no fracture cell changed its open/stick/slip state in the last two iterations;
 
-or at ``max_iterations`` (``converged = False``). A Newton failure ends the loop with
-``converged = False`` and the failure as the stop reason; the history is kept either way.
+or at ``max_iterations`` (``converged = False``). The history is kept either way.
+
+Step cutting (both methods; docs/initialization.md "Step cutting and load ramping"): when a
+step's Newton fails, the pseudo time step is halved and the step retried, at most
+``initialization.max_step_cuts`` times in a row; after a step that needed no cut it grows by
+``initialization.step_growth`` back up to ``pseudo_time_step``. Because the mechanical load does
+not depend on dt, every cut also halves the *load increment*: the load factor (``Parameters.
+load_factor``, scaling the mechanical boundary data and body force) goes back halfway to the
+last converged one, and grows again by the same rule. A cut fixed-point step is a legitimate
+partial relaxation (X0 is updated with it); the stopping rule only counts steps with the full
+step size and the full load (a tiny step has a tiny increment without equilibrium). Only when
+the cuts are exhausted does the failure end the loop (``converged = False``, the Newton
+explanation as the stop reason).
 
 Improved first guess (paper Remark 5): the reference pressure starts hydrostatic and the first
 iteration's mechanics sees it while the flow equations hold it (``decouple_flow``).
@@ -56,12 +67,63 @@ class InitIteration:
     changed: int
     seconds: float
     parameters: dict[str, float]
+    cuts: int = 0  # failed attempts (step cuts) before this step succeeded
+    time_step: float = 0.0  # the pseudo time step used (s)
+    flips: int = 0  # contact-state changes over this step's Newton iterations
+    load_factor: float = 1.0  # fraction of the mechanical load applied in this step
+    frozen: int = 0  # cells frozen (and verified) by Newton's cycling guard
 
     def to_dict(self) -> dict:
         return {"iteration": self.iteration, "increment_norm": self.increment_norm,
                 "increment_norms": self.increment_norms, "newton_iterations": self.newton_iterations,
                 "open": self.open, "stick": self.stick, "slip": self.slip, "changed": self.changed,
-                "seconds": self.seconds, "parameters": self.parameters}
+                "seconds": self.seconds, "parameters": self.parameters, "cuts": self.cuts,
+                "time_step": self.time_step, "flips": self.flips, "load_factor": self.load_factor,
+                "frozen": self.frozen}
+
+
+@dataclass
+class StepControl:
+    """Pseudo-time-step and load-factor control: cut both on failure, grow after success.
+
+    ``dt`` starts at ``full_step``; the load factor ``load`` at 1 with nothing converged yet
+    (``done = 0``). A cut halves dt and moves the load halfway back to ``done``; a success
+    without cut multiplies dt by ``growth`` (capped at ``full_step``) and the next load
+    increment by ``growth`` (capped at 1).
+    """
+
+    full_step: float
+    max_cuts: int
+    growth: float
+    cut_factor: float = 0.5
+    dt: float = field(init=False)
+    load: float = 1.0  # load factor of the next attempt
+    done: float = 0.0  # load factor of the last converged step
+    cuts: int = 0  # cuts in a row for the current step
+
+    def __post_init__(self) -> None:
+        self.dt = self.full_step
+
+    def cut(self) -> bool:
+        """Cut after a failure; False when ``max_cuts`` cuts in a row are exhausted."""
+        self.cuts += 1
+        if self.cuts > self.max_cuts:
+            return False
+        self.dt *= self.cut_factor
+        self.load = self.done + self.cut_factor * (self.load - self.done)
+        return True
+
+    def success(self) -> None:
+        inc = self.load - self.done
+        grow = self.growth if self.cuts == 0 else 1.0
+        self.done = self.load
+        self.dt = min(self.full_step, self.dt * grow)
+        self.load = min(1.0, self.done + inc * grow) if self.done < 1.0 else 1.0
+        self.cuts = 0
+
+    def full(self, dt: float, load: float) -> bool:
+        """Was a step of size ``dt`` at load ``load`` a full one (eligible for the stopping rule)?"""
+        return dt >= self.full_step * (1 - 1e-12) and load >= 1.0
 
 
 @dataclass
@@ -104,6 +166,7 @@ def parameters_at(model, schedule: dict[str, tuple[float, ...]], iteration: int)
 def initialize(model, *, method: str | None = None, tolerance: float | None = None,
                max_iterations: int | None = None, pseudo_time_step: float | None = None,
                improved_first_guess: bool | None = None, schedule: dict | None = None,
+               max_step_cuts: int | None = None, step_growth: float | None = None,
                on_iteration: Callable[[InitIteration], None] | None = None) -> InitResult:
     """Reconstruct X0 (paper Algorithm 1) or run the naive initialization; see the module docstring."""
     cfg = model.scene.initialization
@@ -113,6 +176,12 @@ def initialize(model, *, method: str | None = None, tolerance: float | None = No
     dt = cfg.pseudo_time_step if pseudo_time_step is None else pseudo_time_step
     first_guess = cfg.improved_first_guess if improved_first_guess is None else improved_first_guess
     sched = dict(cfg.schedule if schedule is None else schedule)
+    max_cuts = cfg.max_step_cuts if max_step_cuts is None else max_step_cuts
+    growth = cfg.step_growth if step_growth is None else step_growth
+    if max_cuts < 0:
+        raise InitializationError(f"initialization.max_step_cuts must be >= 0, got {max_cuts}")
+    if not growth > 1:
+        raise InitializationError(f"initialization.step_growth must be > 1, got {growth}")
     if method not in ("fixed_point", "naive"):
         raise InitializationError(f"initialization.method: {method!r} is not 'fixed_point' or 'naive'")
     if nmax < 1:
@@ -121,7 +190,7 @@ def initialize(model, *, method: str | None = None, tolerance: float | None = No
         raise InitializationError(f"initialization.pseudo_time_step must be > 0, got {dt}")
     check_schedule(sched)
     if method == "naive":
-        return _naive(model, tol, nmax, dt, on_iteration)
+        return _naive(model, tol, nmax, StepControl(dt, max_cuts, growth), on_iteration)
 
     ref = model.zero_reference()
     use_first_guess = first_guess and model.flow and model.mech
@@ -133,17 +202,25 @@ def initialize(model, *, method: str | None = None, tolerance: float | None = No
                         schedule={k: tuple(v) for k, v in sched.items()})
     prev_states = None
     sched_len = max((len(v) for v in sched.values()), default=0)
+    ctl = StepControl(dt, max_cuts, growth)
     for n in range(1, nmax + 1):
         t0 = time.perf_counter()
         params = parameters_at(model, sched, n)
         if use_first_guess and n == 1:
             params = replace(params, decouple_flow=True)
-        try:
-            res = model.solve_step(ref, dt, params=params)
-        except NewtonError as e:
-            result.reference = ref
-            result.stop_reason = f"newton_failed ({e.reason}) in iteration {n}: {e}"
-            return result
+        while True:
+            step_dt, load = ctl.dt, ctl.load
+            try:
+                res = model.solve_step(ref, step_dt, params=replace(params, load_factor=load))
+                break
+            except NewtonError as e:
+                if not ctl.cut():
+                    result.reference = ref
+                    result.stop_reason = (f"newton_failed ({e.reason}) in iteration {n} after {max_cuts} "
+                                          f"step cuts (dt {step_dt:.3g} s, load factor {load:.3g}): {e}")
+                    return result
+        cuts = ctl.cuts
+        ctl.success()
         dx = res.x
         states = model.contact_states(dx, np.zeros_like(dx), ref, params)
         ref = ref.updated(model.unknowns.split(dx))
@@ -155,7 +232,8 @@ def initialize(model, *, method: str | None = None, tolerance: float | None = No
         rec = InitIteration(n, total, norms, res.iterations, *counts,
                             changed=changed if states is not None else 0,
                             seconds=time.perf_counter() - t0,
-                            parameters={k: float(getattr(params, SCHEDULABLE[k])) for k in sched})
+                            parameters={k: float(getattr(params, SCHEDULABLE[k])) for k in sched},
+                            cuts=cuts, time_step=step_dt, flips=res.flips, load_factor=load, frozen=res.frozen)
         history.append(rec)
         result.seconds_assemble += res.seconds_assemble
         result.seconds_solve += res.seconds_solve
@@ -163,7 +241,8 @@ def initialize(model, *, method: str | None = None, tolerance: float | None = No
             on_iteration(rec)
         prev_states = states
         settled = states is None or (len(history) >= 2 and history[-1].changed == 0 and history[-2].changed == 0)
-        eligible = n > sched_len and not (use_first_guess and n == 1)
+        # a cut step (dt or load) is a partial relaxation: its small increment proves nothing
+        eligible = n > sched_len and not (use_first_guess and n == 1) and ctl.full(step_dt, load)
         if eligible and total < tol and res.iterations <= 1 and settled:
             result.reference, result.converged, result.stop_reason = ref, True, "converged"
             return result
@@ -174,12 +253,15 @@ def initialize(model, *, method: str | None = None, tolerance: float | None = No
     return result
 
 
-def _naive(model, tol: float, nmax: int, dt: float, on_iteration) -> InitResult:
+def _naive(model, tol: float, nmax: int, ctl: StepControl, on_iteration) -> InitResult:
     """X0 = 0 fixed: apply the loads at once and march pseudo time steps to equilibrium.
 
     As for the fixed point, the first step holds the pressures at the hydrostatic profile while
-    the mechanics (with contact) equilibrates; then the coupled steps follow. The laws stay
-    expanded around the stress-free state throughout.
+    the mechanics (with contact) equilibrates; then the coupled steps follow. When that step has
+    to be cut, the load (boundary data, body force and the held pressure) is ramped over several
+    decoupled steps up to the full load before the coupled steps start. The laws stay
+    expanded around the stress-free state throughout. Failed steps are cut (dt and load
+    increment, :class:`StepControl`); equilibrium is only accepted at the full step and load.
     """
     ref = model.zero_reference()
     dx = np.zeros(model.unknowns.total)
@@ -188,21 +270,33 @@ def _naive(model, tol: float, nmax: int, dt: float, on_iteration) -> InitResult:
     prev_states = None
     out = InitResult(reference=ref, converged=False, stop_reason="max_iterations", history=history, method="naive")
     held = model.hydrostatic_state()
+    decoupled = bool(held)  # the first (load) steps: mechanics under the held pressure
     for n in range(1, nmax + 1):
         t0 = time.perf_counter()
-        params = model.params
-        guess = None
-        if n == 1 and held:
-            params = replace(params, decouple_flow=True, held_pressure=held)
-            parts = model.unknowns.split(dx.copy())
-            parts.update({k: v.copy() for k, v in held.items()})
-            guess = model.initial_guess(model.unknowns.join(parts), ref)
-        try:
-            res = model.solve_step(ref, dt, dx_prev=dx, params=params, dx_guess=guess)
-        except NewtonError as e:
-            out.stop_reason = f"newton_failed ({e.reason}) in step {n}: {e}"
-            out.reference = _naive_reference(model, ref, dx)
-            return out
+        while True:
+            step_dt, load = ctl.dt, ctl.load
+            params = replace(model.params, load_factor=load)
+            guess = None
+            if decoupled:
+                # the held pore pressure is part of the load on the skeleton: it ramps with it
+                scaled = {k: v * load for k, v in held.items()}
+                params = replace(params, decouple_flow=True, held_pressure=scaled)
+                parts = model.unknowns.split(dx.copy())
+                parts.update({k: v.copy() for k, v in scaled.items()})
+                guess = model.initial_guess(model.unknowns.join(parts), ref)
+            try:
+                res = model.solve_step(ref, step_dt, dx_prev=dx, params=params, dx_guess=guess)
+                break
+            except NewtonError as e:
+                if not ctl.cut():
+                    out.stop_reason = (f"newton_failed ({e.reason}) in step {n} after {ctl.max_cuts} step cuts "
+                                       f"(dt {step_dt:.3g} s, load factor {load:.3g}): {e}")
+                    out.reference = _naive_reference(model, ref, dx)
+                    return out
+        cuts = ctl.cuts
+        ctl.success()
+        was_decoupled = decoupled
+        decoupled = decoupled and ctl.done < 1.0  # ramped: stay decoupled until the full load
         step = res.x - dx
         states = model.contact_states(res.x, dx, ref)
         dx = res.x
@@ -213,13 +307,14 @@ def _naive(model, tol: float, nmax: int, dt: float, on_iteration) -> InitResult:
         rec = InitIteration(n, total, {k: float(np.sqrt(np.mean(v**2))) if v.size else 0.0
                                        for k, v in model.unknowns.split(scale * step).items()},
                             res.iterations, *counts, changed=max(changed, 0) if states is not None else 0,
-                            seconds=time.perf_counter() - t0, parameters={})
+                            seconds=time.perf_counter() - t0, parameters={}, cuts=cuts, time_step=step_dt,
+                            flips=res.flips, load_factor=load, frozen=res.frozen)
         history.append(rec)
         out.seconds_assemble += res.seconds_assemble
         out.seconds_solve += res.seconds_solve
         if on_iteration is not None:
             on_iteration(rec)
-        if n >= 2 and total < tol and res.iterations <= 1:
+        if n >= 2 and not was_decoupled and total < tol and res.iterations <= 1 and ctl.full(step_dt, load):
             out.converged, out.stop_reason = True, "converged"
             break
     if not out.converged:

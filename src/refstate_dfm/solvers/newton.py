@@ -9,9 +9,37 @@ the iteration was a full step that changed no contact state (then the semi-smoot
 linearization was exact on the current branch, so a small residual is conclusive). ``D_r``,
 ``D_x`` are diagonal scalings (default 1). A point whose scaled residual is already below the
 tolerance is accepted with zero iterations.
+
+Globalization and guards (issue 9, docs/contact_mechanics.md §7):
+
+* **Armijo backtracking** (``line_search``): halve the step until
+  ``|r(x + s dx)| <= (1 - armijo s) |r(x)|``, down to ``min_step``; a trial with a non-finite
+  residual is never accepted (halving continues down to 1e-12). Without sufficient decrease down
+  to ``min_step`` the largest *admissible* step is taken (the semi-smooth step may have to cross
+  a kink to change the active set). ``step_limit(x, dx)`` (optional) returns the largest
+  admissible step in (0, 1] — the constraint-aware part, e.g. pressures kept where the fluid
+  density law is valid; every trial, the fallback included, respects it.
+* **State-cycling guard** (``freeze_after`` > 0 together with a ``freeze`` hook): a cell that has
+  changed its state ``freeze_after`` times is frozen in its current state — ``freeze(branches)``
+  is called with one entry per cell, the forced state or -1 (free), and later evaluations of
+  ``fun`` use that branch for the cell. When Newton converges with frozen cells, the true
+  (unfrozen) residual is evaluated at the solution: below the tolerance the frozen states are
+  consistent and the solve has converged; otherwise every cell is unfrozen, freezing is
+  disabled and Newton continues with the remaining iterations; if it still fails the reason is
+  ``'cycling'`` and the message names the cells and their state sequences.
+
+Failure reasons (:class:`NewtonError.reason`):
+
+* ``'max_iterations'``: no convergence within ``max_iterations`` (cells flipping at least twice
+  are named, with the residual history);
+* ``'cycling'``: the cycling guard froze cells and the frozen state was not consistent (or
+  Newton did not converge even with the frozen cells); names the cells and their states;
+* ``'singular'``: the Jacobian could not be factorized (empty equations/unknowns named);
+* ``'non_finite'``: a residual had NaN/inf entries (their equations named).
 """
 from __future__ import annotations
 
+import logging
 import time
 from dataclasses import dataclass, field
 from typing import Callable
@@ -22,6 +50,9 @@ import scipy.sparse as sps
 from .linear import DirectSolver, LinearSolverError
 
 Residual = Callable[[np.ndarray], tuple[np.ndarray, sps.spmatrix]]
+REASONS = ("max_iterations", "cycling", "singular", "non_finite")
+STATE_NAMES = ("open", "stick", "slip")
+log = logging.getLogger(__name__)
 
 
 @dataclass(frozen=True)
@@ -33,6 +64,13 @@ class NewtonOptions:
     min_step: float = 1.0 / 64.0
     armijo: float = 1e-4
     linear_solver: str = "auto"  # backend name, see solvers.linear.DirectSolver
+    freeze_after: int = 0  # state-cycling guard: freeze a cell after this many state changes (0: off)
+
+    def __post_init__(self) -> None:
+        if self.freeze_after < 0:
+            raise ValueError(f"freeze_after must be >= 0, got {self.freeze_after}")
+        if not 0 < self.min_step <= 1:
+            raise ValueError(f"min_step must be in (0, 1], got {self.min_step}")
 
 
 @dataclass(frozen=True)
@@ -47,6 +85,7 @@ class NewtonIteration:
     changed: np.ndarray  # indices of cells whose state changed in this iteration
     seconds_assemble: float
     seconds_solve: float
+    frozen: int = 0  # cells frozen by the cycling guard after this iteration
 
 
 @dataclass
@@ -56,6 +95,8 @@ class NewtonResult:
     iterations: int
     history: list[NewtonIteration] = field(default_factory=list)
     initial_residual_norm: float = 0.0
+    frozen: int = 0  # cells frozen at convergence (their frozen states were verified)
+    frozen_cells: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
 
     @property
     def seconds_assemble(self) -> float:
@@ -65,9 +106,16 @@ class NewtonResult:
     def seconds_solve(self) -> float:
         return sum(h.seconds_solve for h in self.history)
 
+    @property
+    def flips(self) -> int:
+        """Total number of contact-state changes over the iterations."""
+        return int(sum(h.changed.size for h in self.history))
+
 
 class NewtonError(RuntimeError):
-    """Newton failed; ``reason`` is one of 'max_iterations', 'singular', 'non_finite'."""
+    """Newton failed; ``reason`` is one of :data:`REASONS` (see the module docstring):
+    'max_iterations', 'cycling', 'singular', 'non_finite'. ``cells`` are the flipping/cycling
+    fracture cells or the non-finite equations; ``history`` the iterations done."""
 
     def __init__(self, reason: str, message: str, history: list[NewtonIteration],
                  cells: np.ndarray | None = None) -> None:
@@ -85,6 +133,10 @@ def _counts(s: np.ndarray | None) -> tuple[int, int, int] | None:
     return None if s is None else tuple(int(np.count_nonzero(s == k)) for k in range(3))
 
 
+def _finite(v: np.ndarray) -> bool:
+    return bool(np.all(np.isfinite(v)))
+
+
 def newton(
     fun: Residual,
     x0: np.ndarray,
@@ -97,6 +149,8 @@ def newton(
     describe_unknowns: Callable[[np.ndarray], str] | None = None,
     solver: DirectSolver | None = None,
     residual: Callable[[np.ndarray], np.ndarray] | None = None,
+    step_limit: Callable[[np.ndarray, np.ndarray], float] | None = None,
+    freeze: Callable[[np.ndarray], None] | None = None,
 ) -> NewtonResult:
     """Solve ``F(x) = 0`` from ``x0``; raise :class:`NewtonError` explaining any failure.
 
@@ -104,13 +158,18 @@ def newton(
     (e.g. "momentum[cell 17, component 0]") for error messages. ``solver`` reuses a
     :class:`DirectSolver` across Newton solves (a pardiso handle is costly to create).
     ``residual(x)`` evaluates the residual alone for line-search trial points (default: ``fun``).
+    ``step_limit(x, dx)``: largest admissible step in (0, 1]; ``freeze(branches)``: the hook of
+    the state-cycling guard (module docstring; needs ``state`` and ``options.freeze_after > 0``).
     """
     res_only = residual or (lambda y: fun(y)[0])
     name = describe or (lambda idx: f"indices {np.asarray(idx)[:10].tolist()}")
     name_cols = describe_unknowns or name
     x = np.array(x0, dtype=float, copy=True)
     history: list[NewtonIteration] = []
+    guard = freeze is not None and state is not None and options.freeze_after > 0
     t0 = time.perf_counter()
+    if guard:
+        freeze(np.full(np.asarray(state(x)).size, -1, dtype=int))
     r, jac = fun(x)
     t_asm = time.perf_counter() - t0
     _check_finite(r, "residual", history, name)
@@ -121,6 +180,10 @@ def newton(
         result.converged = True
         return result
     flips: dict[int, int] = {}
+    seq: dict[int, list[int]] = {}  # state sequence of each cell that changed (for messages)
+    frozen = None if s_prev is None else np.full(s_prev.size, -1, dtype=int)
+    ever_frozen = np.zeros(0, dtype=int)
+    verify_failed = False
     solver = solver if solver is not None else DirectSolver(options.linear_solver)
     for it in range(1, options.max_iterations + 1):
         t1 = time.perf_counter()
@@ -130,23 +193,28 @@ def newton(
             raise NewtonError("singular", f"singular Jacobian at iteration {it}: {e}; "
                               f"{_singular_hint(sps.csr_matrix(jac), name, name_cols)}", history) from e
         t_sol = time.perf_counter() - t1
-        step = 1.0
         t2 = time.perf_counter()
-        x_new = x + dx
+        smax = 1.0 if step_limit is None else float(min(1.0, max(step_limit(x, dx), 0.0)))
+        step = smax
+        x_new = x + step * dx
         r_new, jac_new = fun(x_new)
         if options.line_search and rnorm > options.residual_tol:
             # (below the residual tolerance the Armijo test only sees round-off: full steps)
             trial = r_new
             # a non-finite trial is never accepted: halve down to 1e-12 then; the Armijo
             # sufficient decrease is sought down to min_step only
-            while ((not np.all(np.isfinite(trial)) and step > 1e-12) or
-                   (np.all(np.isfinite(trial)) and step > options.min_step and
-                    _rms(residual_scale * trial) > (1 - options.armijo * step) * rnorm)):
+            ref_norm = rnorm
+            while ((not _finite(trial) and step > 1e-12) or
+                   (_finite(trial) and step > options.min_step * smax and
+                    _rms(residual_scale * trial) > (1 - options.armijo * step) * ref_norm)):
                 step *= 0.5
                 trial = res_only(x + step * dx)  # trial points need no Jacobian
-            if _rms(residual_scale * trial) > rnorm and np.all(np.isfinite(trial)):
-                step = 1.0  # no sufficient decrease down to min_step: take the full semi-smooth step
-            if step < 1.0:
+            if _finite(trial) and _rms(residual_scale * trial) > ref_norm:
+                # no decrease down to min_step: take the largest admissible semi-smooth step
+                # (it may have to cross a kink; a bounded-increase or best-trial rule instead
+                # stalls the contact cases, measured), unless that one is not finite
+                step = smax if _finite(r_new) else step
+            if step != smax:
                 x_new = x + step * dx
                 r_new, jac_new = fun(x_new)
         t_asm = time.perf_counter() - t2
@@ -157,20 +225,77 @@ def newton(
         s = None if state is None else state(x)
         changed = np.zeros(0, dtype=int) if s is None else np.flatnonzero(s != s_prev)
         for c in changed:
-            flips[int(c)] = flips.get(int(c), 0) + 1
+            c = int(c)
+            flips[c] = flips.get(c, 0) + 1
+            seq.setdefault(c, [int(s_prev[c])]).append(int(s[c]))
         s_prev = s
-        history.append(NewtonIteration(it, rnorm, inc, step, _counts(s), changed, t_asm, t_sol))
         settled = step == 1.0 and changed.size == 0
+        n_frozen = 0 if frozen is None else int(np.count_nonzero(frozen >= 0))
         if rnorm <= options.residual_tol and (inc <= options.increment_tol or settled):
-            result.x, result.converged, result.iterations = x, True, it
-            return result
+            if n_frozen == 0:
+                history.append(NewtonIteration(it, rnorm, inc, step, _counts(s), changed, t_asm, t_sol, 0))
+                result.x, result.converged, result.iterations = x, True, it
+                return result
+            # verification of the frozen states: the true residual at the solution
+            t3 = time.perf_counter()
+            cells = np.flatnonzero(frozen >= 0)
+            frozen[:] = -1
+            freeze(frozen.copy())
+            r, jac = fun(x)
+            t_asm += time.perf_counter() - t3
+            _check_finite(r, f"unfrozen residual after iteration {it}", history, name)
+            rnorm = _rms(residual_scale * r)
+            history.append(NewtonIteration(it, rnorm, inc, step, _counts(s), changed, t_asm, t_sol, 0))
+            if rnorm <= options.residual_tol:
+                log.info("Newton converged with %d frozen cells (frozen states verified)", cells.size)
+                result.x, result.converged, result.iterations = x, True, it
+                result.frozen, result.frozen_cells = int(cells.size), cells
+                return result
+            log.info("frozen states of cells %s are inconsistent (true residual %.3e): unfrozen",
+                     cells[:20].tolist(), rnorm)
+            verify_failed, guard = True, False
+            continue
+        if guard:
+            new = np.array([c for c, n in flips.items() if n >= options.freeze_after and frozen[c] < 0],
+                           dtype=int)
+            if new.size:
+                frozen[new] = s[new]
+                ever_frozen = np.union1d(ever_frozen, new)
+                n_frozen = int(np.count_nonzero(frozen >= 0))
+                freeze(frozen.copy())
+                t3 = time.perf_counter()
+                r, jac = fun(x)
+                t_asm += time.perf_counter() - t3
+                _check_finite(r, f"residual with frozen cells after iteration {it}", history, name)
+                rnorm = _rms(residual_scale * r)
+        history.append(NewtonIteration(it, rnorm, inc, step, _counts(s), changed, t_asm, t_sol, n_frozen))
+    if freeze is not None and frozen is not None and np.any(frozen >= 0):
+        freeze(np.full(frozen.size, -1, dtype=int))  # leave the hook free for the caller
+    tail = "; residual history " + ", ".join(f"{h.residual_norm:.2e}" for h in history[-8:])
+    if ever_frozen.size:
+        what = ("the frozen states were inconsistent (true residual above tolerance) and the "
+                "unfrozen iteration did not converge" if verify_failed else
+                "Newton did not converge even with them frozen")
+        raise NewtonError("cycling", f"Newton did not converge in {options.max_iterations} iterations: "
+                          f"fracture cells cycling between contact states (frozen after "
+                          f"{options.freeze_after} changes; {what}): {_sequences(ever_frozen, seq)}"
+                          + tail, history, ever_frozen)
     cycling = np.array(sorted(c for c, n in flips.items() if n >= 2), dtype=int)
     msg = (f"Newton did not converge in {options.max_iterations} iterations: residual "
            f"{history[-1].residual_norm:.3e}, increment {history[-1].increment_norm:.3e}")
     if cycling.size:
         msg += f"; fracture cells flipping state repeatedly: {cycling[:20].tolist()}"
-    msg += "; residual history " + ", ".join(f"{h.residual_norm:.2e}" for h in history[-8:])
-    raise NewtonError("max_iterations", msg, history, cycling)
+    raise NewtonError("max_iterations", msg + tail, history, cycling)
+
+
+def _sequences(cells: np.ndarray, seq: dict[int, list[int]], limit: int = 12) -> str:
+    """'cell 3: stick>slip>stick, ...' for the first ``limit`` cells."""
+    parts = []
+    for c in cells[:limit]:
+        states = seq.get(int(c), [])[-6:]
+        parts.append(f"cell {int(c)}: " + ">".join(STATE_NAMES[k] if 0 <= k < 3 else str(k) for k in states))
+    more = f" (+{cells.size - limit} more)" if cells.size > limit else ""
+    return ", ".join(parts) + more
 
 
 def _check_finite(r: np.ndarray, what: str, history: list, name: Callable[[np.ndarray], str]) -> None:
