@@ -97,6 +97,26 @@ def test_two_layer_column_under_load_is_exact(soft: float) -> None:
     assert np.abs(f["stress"][:, 1] + 1e6).max() <= 1e-9 * 1e6
 
 
+def test_stiffness_contrast_1e8_converges_at_round_off() -> None:
+    """A lower layer 1e8 times softer carries the stiff one: the top moves ~1e3 m while the
+    stiff layer strains by 1e-5, so the residual cannot be evaluated below ~eps |u| in the
+    scaled units. Newton's round-off floor (1e3 eps |y|_inf) accepts the exact-branch solve
+    after one iteration; with the bare 1e-10 tolerance the fixed point stalled at residuals
+    2-3e-9 for 50 iterations (max_iterations). The displacement is then exact to the
+    conditioning: measured 1.9e-7 relative (eps x contrast 1e8 x ~10)."""
+    soft = 1e-8
+    sc = scene(f"[[rock.zones]]\nbox = [0, 0, 1, 0.5]\nshear_modulus = {MU * soft}\nlame_lambda = {LAM * soft}\n")
+    model = lattice_model(sc)
+    init = model.initialize()
+    assert init.converged, init.stop_reason
+    assert [h.newton_iterations for h in init.history] == [1, 0]
+    f = model.fields(init.reference)
+    y = f["cell_centers"][:, 1]
+    m_top, m_bottom = LAM + 2 * MU, soft * (LAM + 2 * MU)
+    exact = np.where(y < 0.5, -1e6 * y / m_bottom, -1e6 * (0.5 / m_bottom + (y - 0.5) / m_top))
+    assert np.abs(f["displacement"][:, 1] - exact).max() <= 1e-6 * np.abs(exact).max()
+
+
 def test_two_layer_permeability_contrast_1e8_flux_is_exact() -> None:
     """Steady flow across two layers with K_left / K_right = 1e8: one flux q = dp / (mu
     (L1/K1 + L2/K2)) through every vertical line, pressure linear in each layer."""

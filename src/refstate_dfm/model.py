@@ -289,11 +289,13 @@ class Model:
         return self.unknowns.join(s)
 
     def newton_options(self) -> NewtonOptions:
-        """Newton options of ``[solver]`` (tolerances, iterations, line_search, freeze_after)."""
+        """Newton options of ``[solver]`` (tolerances, iterations, line_search, freeze_after); the
+        residual tolerance has the round-off floor 1e3 eps |y|_inf of the equilibrated rows (the
+        residual of a row with ~50 unit-bounded entries errs by ~50 eps |y|_inf, 20x margin)."""
         s = self.scene.solver
         return NewtonOptions(residual_tol=s.newton_tolerance, increment_tol=s.newton_tolerance,
                              max_iterations=s.max_newton_iterations, line_search=s.line_search,
-                             freeze_after=s.freeze_after)
+                             freeze_after=s.freeze_after, roundoff=1e3)
 
     def newton_scaling(self, dx, dx_prev, ref: ReferenceState, dt: float,
                        params: Parameters | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -363,7 +365,9 @@ class Model:
         res = newton(fun, d * start, opts, residual=residual_only,
                      state=lambda y: self.contact_states(y / d, dx_prev, ref, params),
                      describe=self._describe_rows, describe_unknowns=self._describe_cols, solver=self.solver,
-                     freeze=freeze if self.contact else None, step_limit=self.pressure_step_limit(ref, d))
+                     freeze=freeze if self.contact else None, step_limit=self.pressure_step_limit(ref, d),
+                     offset=d * self.unknowns.join({k: ref.get(k, n) for k, n in
+                                                    zip(self.unknowns.names, self.unknowns.sizes)}))
         res.x = res.x / d
         return res
 

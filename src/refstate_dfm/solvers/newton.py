@@ -10,6 +10,11 @@ linearization was exact on the current branch, so a small residual is conclusive
 ``D_x`` are diagonal scalings (default 1). A point whose scaled residual is already below the
 tolerance is accepted with zero iterations.
 
+With ``roundoff`` > 0 the residual tolerance is never below ``roundoff eps |x|_inf``: with rows
+equilibrated to unit max entry the residual cannot be evaluated more accurately than that (it
+matters when the unknowns are large in the scaled units, e.g. a layer 1e8 times softer than the
+characteristic stiffness carrying the rest of the domain on top of it).
+
 Globalization and guards (issue 9, docs/contact_mechanics.md §7):
 
 * **Armijo backtracking** (``line_search``): halve the step until
@@ -65,6 +70,9 @@ class NewtonOptions:
     armijo: float = 1e-4
     linear_solver: str = "auto"  # backend name, see solvers.linear.DirectSolver
     freeze_after: int = 0  # state-cycling guard: freeze a cell after this many state changes (0: off)
+    #: round-off floor: the residual tolerance is max(residual_tol, roundoff eps |x|_inf); 0: off.
+    #: For rows equilibrated to unit max entry, evaluating r(x) already errs by ~eps nnz_row |x|_inf
+    roundoff: float = 0.0
 
     def __post_init__(self) -> None:
         if self.freeze_after < 0:
@@ -151,6 +159,7 @@ def newton(
     residual: Callable[[np.ndarray], np.ndarray] | None = None,
     step_limit: Callable[[np.ndarray, np.ndarray], float] | None = None,
     freeze: Callable[[np.ndarray], None] | None = None,
+    offset: np.ndarray | None = None,
 ) -> NewtonResult:
     """Solve ``F(x) = 0`` from ``x0``; raise :class:`NewtonError` explaining any failure.
 
@@ -158,6 +167,8 @@ def newton(
     (e.g. "momentum[cell 17, component 0]") for error messages. ``solver`` reuses a
     :class:`DirectSolver` across Newton solves (a pardiso handle is costly to create).
     ``residual(x)`` evaluates the residual alone for line-search trial points (default: ``fun``).
+    ``offset``: when ``x`` is an increment over a state (in the same units), that state; the
+    round-off floor of the tolerance (``options.roundoff``) is taken of ``offset + x``.
     ``step_limit(x, dx)``: largest admissible step in (0, 1]; ``freeze(branches)``: the hook of
     the state-cycling guard (module docstring; needs ``state`` and ``options.freeze_after > 0``).
     """
@@ -176,7 +187,7 @@ def newton(
     rnorm = _rms(residual_scale * r)
     result = NewtonResult(x=x, converged=False, iterations=0, history=history, initial_residual_norm=rnorm)
     s_prev = None if state is None else state(x)
-    if rnorm <= options.residual_tol:
+    if rnorm <= _tolerance(options, x, offset):
         result.converged = True
         return result
     flips: dict[int, int] = {}
@@ -198,7 +209,7 @@ def newton(
         step = smax
         x_new = x + step * dx
         r_new, jac_new = fun(x_new)
-        if options.line_search and rnorm > options.residual_tol:
+        if options.line_search and rnorm > _tolerance(options, x, offset):
             # (below the residual tolerance the Armijo test only sees round-off: full steps)
             trial = r_new
             # a non-finite trial is never accepted: halve down to 1e-12 then; the Armijo
@@ -231,7 +242,8 @@ def newton(
         s_prev = s
         settled = step == 1.0 and changed.size == 0
         n_frozen = 0 if frozen is None else int(np.count_nonzero(frozen >= 0))
-        if rnorm <= options.residual_tol and (inc <= options.increment_tol or settled):
+        tol = _tolerance(options, x, offset)
+        if rnorm <= tol and (inc <= options.increment_tol or settled):
             if n_frozen == 0:
                 history.append(NewtonIteration(it, rnorm, inc, step, _counts(s), changed, t_asm, t_sol, 0))
                 result.x, result.converged, result.iterations = x, True, it
@@ -246,7 +258,7 @@ def newton(
             _check_finite(r, f"unfrozen residual after iteration {it}", history, name)
             rnorm = _rms(residual_scale * r)
             history.append(NewtonIteration(it, rnorm, inc, step, _counts(s), changed, t_asm, t_sol, 0))
-            if rnorm <= options.residual_tol:
+            if rnorm <= tol:
                 log.info("Newton converged with %d frozen cells (frozen states verified)", cells.size)
                 result.x, result.converged, result.iterations = x, True, it
                 result.frozen, result.frozen_cells = int(cells.size), cells
@@ -296,6 +308,15 @@ def _sequences(cells: np.ndarray, seq: dict[int, list[int]], limit: int = 12) ->
         parts.append(f"cell {int(c)}: " + ">".join(STATE_NAMES[k] if 0 <= k < 3 else str(k) for k in states))
     more = f" (+{cells.size - limit} more)" if cells.size > limit else ""
     return ", ".join(parts) + more
+
+
+def _tolerance(options: NewtonOptions, x: np.ndarray, offset: np.ndarray | None = None) -> float:
+    """The residual tolerance at ``x``: ``residual_tol``, raised to the round-off floor
+    ``roundoff eps |x|_inf`` (a residual smaller than its own evaluation error cannot be asked)."""
+    if options.roundoff <= 0.0 or x.size == 0:
+        return options.residual_tol
+    size = float(np.abs(x if offset is None else offset + x).max())
+    return max(options.residual_tol, options.roundoff * np.finfo(float).eps * size)
 
 
 def _check_finite(r: np.ndarray, what: str, history: list, name: Callable[[np.ndarray], str]) -> None:
