@@ -28,3 +28,5 @@ nav:
   - The model: model.md
   - Initialization: initialization.md
   - Salt Cove: salt_cove.md
+  - Accuracy and cost: accuracy_cost.md
+  - Robustness (hard cases): robustness.md

@@ -220,7 +220,8 @@ def reference_mpsa(g, stiff, dmask, nmask, basis, alpha, eta=1 / 3):
         loc = {c: i for i, c in enumerate(cells)}
         m = len(cells)
         vol = g.cell_volumes[cells] / 3
-        wn = vol / vol.sum()
+        wca = vol * np.abs(ca[cells]).reshape(m, -1).max(axis=1)  # Gbar: volume x stiffness scale
+        wn = wca / wca.sum()
 
         def build(with_ca_neu):
             rows, rhs = [], []

@@ -29,7 +29,7 @@ from .equations.dofs import stack
 from .equations.flow import build_flow_operators, fracture_mass, interface_flux, matrix_darcy_flux, matrix_mass
 from .equations.loads import MechanicsLoads, flow_bc, fluid_model, hydrostatic, mechanics_loads
 from .equations.mechanics import (build_linear_balance, build_mechanics_operators, floating_blocks,
-                                  rigid_constraints)
+                                  reject_floating_blocks, rigid_constraints)
 from .equations.rock import rock_fields
 from .grids.mdgrid import MixedDimensionalGrid
 from .scene import Scene
@@ -108,6 +108,8 @@ class Model:
                 disc = self.operators["biot"].mechanics
             else:
                 disc = mpsa(g, stiff, self.mech_loads.bc)
+            if self.has_fractures and not self.contact:
+                reject_floating_blocks(mdg)  # traction-free fractures cannot hold a cut-out block
             self.operators["mechanics"] = build_mechanics_operators(mdg, stiff, self.mech_loads.bc, disc=disc)
             self.balance = build_linear_balance(self.operators["mechanics"],
                                                 self.operators["biot"].grad_p if "biot" in needed else None)

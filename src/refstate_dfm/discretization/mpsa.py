@@ -289,6 +289,8 @@ class _Context:
         # Is Ca the same in every cell? Then the Ca parts of interior traction-continuity rows
         # cancel exactly (both sides see the same region average) and are skipped.
         self.ca_uniform = bool(np.all(ca == ca[:1])) if ca.shape[0] else True
+        scale = np.abs(ca).reshape(ca.shape[0], -1).max(axis=1) if ca.shape[0] else np.zeros(0)
+        self.ca_scale = np.where(scale > 0, scale / (scale.max() if scale.size else 1.0), 1.0)
 
     # ------------------------------------------------------------------
     def process(self, batch, sel: slice) -> None:
@@ -347,7 +349,11 @@ class _Context:
         isd = self.dmask[faces] & bnd[..., None]
         isn = self.nmask[faces] & bnd[..., None]
         has_neu = bool(isn.any())
-        wvol = self.grid.cell_volumes[cells]
+        # Gbar weights: subcell volume x the cell's stiffness scale, so that in a region across a
+        # stiffness jump the rotation of soft cells does not load the stiff cells through their
+        # Ca (volume weights alone gave rigid-mode reactions of 4.6e3 x the load at contrast 1e8);
+        # in homogeneous rock these are the volume weights
+        wvol = self.grid.cell_volumes[cells] * self.ca_scale[cells]
         wn = wvol / wvol.sum(axis=1, keepdims=True)
         nw = 2 * nsf
         ncol_u, ncol_b = 2 * nsc, 2 * nb

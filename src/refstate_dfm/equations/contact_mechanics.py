@@ -26,8 +26,8 @@ from ..constitutive.contact import (contact_state, normal_complementarity, tange
 from ..solvers.linear import DirectSolver
 from ..solvers.newton import NewtonOptions, NewtonResult, newton
 from .dofs import DofMap, stack
-from .mechanics import (MechanicsOperators, MechanicsSetupError, face_tractions, floating_blocks,
-                        interface_force_balance, momentum_balance, rigid_constraints)
+from .mechanics import (MechanicsOperators, face_tractions, floating_blocks,
+                        interface_force_balance, momentum_balance, reject_floating_blocks, rigid_constraints)
 
 
 @dataclass(frozen=True)
@@ -77,11 +77,7 @@ class ContactMechanics:
             e["contact_normal"] = nfc
             e["contact_tangential"] = nfc
         elif nfc:
-            blocks = floating_blocks(mdg)
-            if blocks.size:
-                raise MechanicsSetupError(
-                    f"matrix blocks {blocks[:10].tolist()} are cut out by traction-free fractures "
-                    "(contact is off): they float; switch contact on or remove the enclosing fractures")
+            reject_floating_blocks(mdg)
         if self.ops.num_rigid:
             u["rigid"] = self.ops.num_rigid
             e["rigid"] = self.ops.num_rigid

@@ -162,6 +162,16 @@ def floating_blocks(mdg: MixedDimensionalGrid) -> np.ndarray:
     return np.setdiff1d(np.arange(mdg.num_blocks), touching)
 
 
+def reject_floating_blocks(mdg: MixedDimensionalGrid) -> None:
+    """Raise :class:`MechanicsSetupError` naming the blocks that only contact could hold (for
+    models whose fractures are traction-free: contact off)."""
+    blocks = floating_blocks(mdg)
+    if blocks.size:
+        raise MechanicsSetupError(
+            f"matrix blocks {blocks[:10].tolist()} are cut out by traction-free fractures "
+            "(contact is off): they float; switch contact on or remove the enclosing fractures")
+
+
 def face_tractions(ops: MechanicsOperators, u: AdArray, u_m: AdArray, bc_values: np.ndarray,
                    pressure_force: AdArray | None = None) -> AdArray:
     """T = S u + B (g + Pi u_m) (+ the Biot pressure force), 2Nf rows (N/m)."""
@@ -212,7 +222,7 @@ def traction_load(mdg: MixedDimensionalGrid, stress: np.ndarray, faces: np.ndarr
 
 
 __all__ = ["MechanicsOperators", "MechanicsSetupError", "build_mechanics_operators", "mechanics_bc",
-           "rigid_mode_constraints", "floating_blocks", "face_tractions", "momentum_balance",
+           "rigid_mode_constraints", "floating_blocks", "reject_floating_blocks", "face_tractions", "momentum_balance",
            "interface_force_balance", "rigid_constraints", "traction_load", "normal_tangent_basis"]
 
 

@@ -312,11 +312,15 @@ def _sequences(cells: np.ndarray, seq: dict[int, list[int]], limit: int = 12) ->
 
 def _tolerance(options: NewtonOptions, x: np.ndarray, offset: np.ndarray | None = None) -> float:
     """The residual tolerance at ``x``: ``residual_tol``, raised to the round-off floor
-    ``roundoff eps |x|_inf`` (a residual smaller than its own evaluation error cannot be asked)."""
+    ``roundoff eps |x|_inf`` (a residual smaller than its own evaluation error cannot be asked),
+    capped at sqrt(eps)."""
     if options.roundoff <= 0.0 or x.size == 0:
         return options.residual_tol
+    eps = np.finfo(float).eps
     size = float(np.abs(x if offset is None else offset + x).max())
-    return max(options.residual_tol, options.roundoff * np.finfo(float).eps * size)
+    # never above sqrt(eps): a state whose residual cannot be evaluated to half the digits (e.g.
+    # one running away without equilibrium) is not converged
+    return max(options.residual_tol, min(options.roundoff * eps * size, np.sqrt(eps)))
 
 
 def _check_finite(r: np.ndarray, what: str, history: list, name: Callable[[np.ndarray], str]) -> None:
