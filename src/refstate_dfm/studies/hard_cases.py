@@ -36,7 +36,7 @@ FEATURES: dict[str, str] = {
     "load_ramp": "load ramping of a failed step (Parameters.load_factor)",
     "cycling_guard": "state-cycling guard: freeze flipping cells, verify (solver.freeze_after)",
     "return_map": "the return-map tangential form (solver.tangential_form)",
-    "scaling": "nondimensional unknowns and row equilibration (model.newton_scaling)",
+    "scaling": "nondimensional unknowns, row equilibration (model.newton_scaling), Newton's round-off floor",
     "rigid_modes": "rigid-mode Lagrange multipliers for traction boundaries",
     "floating_block_detection": "detection of blocks cut out by fractures (equations.mechanics.floating_blocks)",
     "initial_guess": "the closed start lambda = (0, -1) from a stress-free state",
@@ -438,7 +438,7 @@ _CASES: list[HardCase] = [
         merge(MECH, {"fractures": {"segments": [[3.0, 3.0, 7.0, 6.0]]},
                      "rock": {"zones": [{"box": [0.0, 4.0, 10.0, 6.0], "shear_modulus": 1.0e17,
                                          "lame_lambda": 1.0e17}]}}),
-        "return_map",
+        "scaling",
         check=_check_zones("shear_modulus"),
     ),
     HardCase(
