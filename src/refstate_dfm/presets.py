@@ -9,10 +9,18 @@ of the Salt Cove study (``refstate-dfm study accuracy``, docs/accuracy_cost.md);
 =========  ==========  =====  ================  ====================
 preset     h_fracture  h_far  newton_tolerance  initializer tolerance
 =========  ==========  =====  ================  ====================
-fast       4 m         100 m  1e-6              1e-6
-balanced   1 m         50 m   1e-8              1e-8
+fast       4 m         100 m  1e-8              1e-6
+balanced   1 m         50 m   1e-10             1e-8
 accurate   0.5 m       30 m   1e-10             1e-8
 =========  ==========  =====  ================  ====================
+
+Measured there (docs/accuracy_cost.md): ``fast`` is the cheapest run of the sweep (about 6 %
+of ``accurate``'s time) with 2–3x ``accurate``'s contact-traction and aperture errors and
+10–14x its u0 and pressure errors; ``balanced`` halves ``accurate``'s time for 1.6–3x its
+errors. A Newton tolerance of 1e-4 misses the response to an injection (no Newton iteration in
+the forward run); 1e-6 matched 1e-10 at 2 m but raised the pressure-change error 1.3x at 4 m,
+hence 1e-8 for ``fast``; tighter than 1e-10 only costs time. The initializer tolerance
+(1e-4 … 1e-10) changed neither the iterations nor the errors.
 
 Precedence: in a scene file, keys set explicitly next to ``[mesh] preset`` win over the preset;
 a preset given as an override (``--preset NAME``, i.e. ``mesh.preset`` in the overrides) replaces
@@ -33,8 +41,8 @@ RELATIVE: dict[str, dict[str, float]] = {
 }
 #: absolute (dimensionless) settings
 ABSOLUTE: dict[str, dict[str, float]] = {
-    "fast": {"solver.newton_tolerance": 1e-6, "initialization.tolerance": 1e-6},
-    "balanced": {"solver.newton_tolerance": 1e-8, "initialization.tolerance": 1e-8},
+    "fast": {"solver.newton_tolerance": 1e-8, "initialization.tolerance": 1e-6},
+    "balanced": {"solver.newton_tolerance": 1e-10, "initialization.tolerance": 1e-8},
     "accurate": {"solver.newton_tolerance": 1e-10, "initialization.tolerance": 1e-8},
 }
 PRESETS: tuple[str, ...] = tuple(RELATIVE)

@@ -552,7 +552,7 @@ def _table_to_dict(name: str, obj: Any) -> dict[str, Any]:
                 d["injection"]["fracture_cell"] = inj.fracture_cell
         return d
     return {f.name: (list(v) if isinstance(v := getattr(obj, f.name), tuple) else v)
-            for f in fields(obj)}
+            for f in fields(obj) if not (name == "mesh" and f.name == "preset" and obj.preset == "none")}
 
 
 # --------------------------------------------------------------------------------------------
