@@ -43,7 +43,7 @@ def test_singular_and_bad_input() -> None:
         DirectSolver("umfpack")
 
 
-def test_scipy_backend_equilibrates_badly_scaled_systems() -> None:
+def test_scipy_backend_can_equilibrate_badly_scaled_systems() -> None:
     """A = D1 B D2 with D1, D2 over 16 decades (B well conditioned): SuperLU on A itself loses
     two digits in the scaled solution D2 x (4.1e-11 measured) that the equilibrated solve keeps
     (4.7e-13). On Mandel's Biot matrix (h = 0.25 m, dt = 0.39 s) the same equilibration took
@@ -64,6 +64,7 @@ def test_scipy_backend_equilibrates_badly_scaled_systems() -> None:
 
     raw = spla.splu(a.tocsc(), permc_spec="COLAMD").solve(b)
     assert scaled_error(raw) > 1e-11  # the unscaled factorization (why we equilibrate)
-    assert scaled_error(solve(a, b, "scipy")) < 2e-12
-    many = solve(a, np.column_stack([b, 2 * b]), "scipy")  # several right-hand sides
+    assert scaled_error(solve(a, b, "scipy")) == scaled_error(raw)  # off by default
+    assert scaled_error(solve(a, b, "scipy", equilibrate=True)) < 2e-12
+    many = solve(a, np.column_stack([b, 2 * b]), "scipy", equilibrate=True)  # several right-hand sides
     assert many.shape == (n, 2) and scaled_error(many[:, 1] / 2) < 2e-12

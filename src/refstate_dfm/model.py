@@ -129,7 +129,10 @@ class Model:
         self.minv = (biot_modulus_inverse(sc.rock.biot_alpha, sc.rock.porosity, self.rock.drained_bulk_modulus)
                      if self.mech else 0.0)
         # "auto": pypardiso where installed (large systems), else SuperLU; "direct": SuperLU
-        self.solver = DirectSolver({"direct": "scipy"}.get(sc.solver.linear_solver, sc.solver.linear_solver))
+        # (SuperLU equilibrates each Newton Jacobian: the row scaling of solve_step is fixed at the
+        # start point while the contact rows change branch)
+        self.solver = DirectSolver({"direct": "scipy"}.get(sc.solver.linear_solver, sc.solver.linear_solver),
+                                   equilibrate=True)
         self.timings["discretize"] = time.perf_counter() - t0
 
     # ------------------------------------------------------------------ references

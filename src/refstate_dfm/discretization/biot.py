@@ -188,7 +188,7 @@ class BiotStepper:
 
     def solve(self, rhs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         if self._lu is None:
-            self._lu = factorize(self.matrix, self.backend)
+            self._lu = factorize(self.matrix, self.backend, equilibrate=True)  # entries over ~20 decades
         x = self._lu(rhs)
         return x[: 2 * self.nc], x[2 * self.nc:]
 

@@ -155,7 +155,7 @@ class ContactMechanics:
     def _direct_solver(self, backend: str) -> DirectSolver:
         """One reusable solver per problem (a pardiso handle is costly to create)."""
         if self._solver is None or self._solver.requested != backend:
-            self._solver = DirectSolver(backend)
+            self._solver = DirectSolver(backend, equilibrate=True)  # as Model: rows scaled once only
         return self._solver
 
     def initial_guess(self, dx_prev: np.ndarray, x0: np.ndarray) -> np.ndarray:

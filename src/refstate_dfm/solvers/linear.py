@@ -1,7 +1,7 @@
 """Sparse direct linear solvers behind one small interface.
 
 ``"pardiso"`` (pypardiso, MKL) is used by ``"auto"`` where it is installed; ``"scipy"`` (SuperLU
-with the COLAMD column ordering, on the row- then column-equilibrated matrix) always works. Nothing outside ``solvers/`` chooses a backend.
+with the COLAMD column ordering; optionally on the row- and column-equilibrated matrix) always works. Nothing outside ``solvers/`` chooses a backend.
 """
 from __future__ import annotations
 
@@ -63,8 +63,9 @@ class DirectSolver:
     stays valid only until the next ``factorize`` call on the same solver.
     """
 
-    def __init__(self, backend: str = "auto", pardiso_min_size: int = 10_000) -> None:
+    def __init__(self, backend: str = "auto", pardiso_min_size: int = 10_000, *, equilibrate: bool = False) -> None:
         self.requested = backend
+        self.equilibrate = equilibrate
         self.backend = resolve_backend(backend)
         self.pardiso_min_size = pardiso_min_size if backend in ("auto", "direct") else 0
         self._pardiso = None
@@ -81,9 +82,17 @@ class DirectSolver:
             raise LinearSolverError(f"matrix is singular: empty rows {empty[:20].tolist()}")
         if self.backend == "pardiso" and a.shape[0] >= self.pardiso_min_size:
             return self._factorize_pardiso(a)
+        if not self.equilibrate:
+            try:
+                lu = spla.splu(a.tocsc(), permc_spec="COLAMD")
+            except RuntimeError as e:  # SuperLU: "Factor is exactly singular"
+                raise LinearSolverError(f"scipy SuperLU: {e}") from e
+            return Factorization("scipy", lu.solve)
         # SuperLU's partial pivoting is only as good as the scaling: equilibrate rows, then
         # columns, to unit max-norm (R A C) y = R b, x = C y. On a Biot matrix with entries over
-        # ~20 decades this takes the error of a solve from ~1e-5 to round-off.
+        # ~20 decades this takes the error of a solve from ~1e-5 to round-off. Callers that
+        # scale their systems themselves (the model's Newton: nondimensional unknowns and
+        # equilibrated rows; scaling by |J| x_char) keep their scaling: off by default.
         r = 1.0 / abs(a).max(axis=1).toarray().ravel()
         ra = sps.diags(r) @ a
         cmax = abs(ra).max(axis=0).toarray().ravel()
@@ -117,12 +126,14 @@ class DirectSolver:
         return Factorization("pardiso", solve)
 
 
-def factorize(a: sps.spmatrix, backend: "str | DirectSolver" = "auto") -> Factorization:
-    """Factorize the square sparse matrix ``a`` (a backend name or a reusable solver)."""
-    solver = backend if isinstance(backend, DirectSolver) else DirectSolver(backend)
+def factorize(a: sps.spmatrix, backend: "str | DirectSolver" = "auto", *, equilibrate: bool = False) -> Factorization:
+    """Factorize the square sparse matrix ``a`` (a backend name or a reusable solver);
+    ``equilibrate``: SuperLU on the row- and column-equilibrated matrix (for a named backend)."""
+    solver = backend if isinstance(backend, DirectSolver) else DirectSolver(backend, equilibrate=equilibrate)
     return solver.factorize(a)
 
 
-def solve(a: sps.spmatrix, b: np.ndarray, backend: "str | DirectSolver" = "auto") -> np.ndarray:
+def solve(a: sps.spmatrix, b: np.ndarray, backend: "str | DirectSolver" = "auto", *,
+          equilibrate: bool = False) -> np.ndarray:
     """Solve ``a x = b`` by a sparse direct method."""
-    return factorize(a, backend)(b)
+    return factorize(a, backend, equilibrate=equilibrate)(b)
