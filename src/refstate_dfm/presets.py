@@ -14,13 +14,13 @@ balanced   1 m         50 m   1e-10             1e-8
 accurate   0.5 m       30 m   1e-10             1e-8
 =========  ==========  =====  ================  ====================
 
-Measured there (docs/accuracy_cost.md): ``fast`` is the cheapest run of the sweep (about 6 %
-of ``accurate``'s time) with 2–3x ``accurate``'s contact-traction and aperture errors and
-10–14x its u0 and pressure errors; ``balanced`` halves ``accurate``'s time for 1.6–3x its
+Measured there (docs/accuracy_cost.md): ``fast`` is the cheapest run of the sweep (0.26 of
+``accurate``'s time) with 2.2–2.7x ``accurate``'s contact-traction and aperture errors and
+9–11x its u0 and pressure errors; ``balanced`` takes 0.75 of ``accurate``'s time for 1.6–3x its
 errors. A Newton tolerance of 1e-4 misses the response to an injection (no Newton iteration in
-the forward run); 1e-6 matched 1e-10 at 2 m but raised the pressure-change error 1.3x at 4 m,
-hence 1e-8 for ``fast``; tighter than 1e-10 only costs time. The initializer tolerance
-(1e-4 … 1e-10) changed neither the iterations nor the errors.
+the forward run); 1e-6 raised the pressure-change error 1.3x at 2 m, hence 1e-8 for ``fast``;
+tighter than 1e-10 only costs time. The initializer tolerance (1e-4 … 1e-10) changed neither
+the iterations nor the errors.
 
 Precedence: in a scene file, keys set explicitly next to ``[mesh] preset`` win over the preset;
 a preset given as an override (``--preset NAME``, i.e. ``mesh.preset`` in the overrides) replaces
