@@ -220,6 +220,9 @@ def test_fixed_point_load_ramping_rescues_a_large_load() -> None:
     off = m.initialize(improved_first_guess=False, max_step_cuts=0)
     assert not off.converged and off.stop_reason.startswith("newton_failed (")
     assert "in iteration 1 after 0 step cuts" in off.stop_reason
+    # the failure is kept: its reason, named cells and the failed step's Newton history
+    assert off.failure is not None and off.failure_cuts == 0 and off.stop_reason.startswith(
+        f"newton_failed ({off.failure.reason})") and len(off.failure.history) == 30
     on = m.initialize(improved_first_guess=False)
     h = on.history
     print(f"\nwithout cuts: {off.stop_reason[:110]}\nwith: {[(r.cuts, r.load_factor, r.time_step, r.newton_iterations, r.flips) for r in h]}")

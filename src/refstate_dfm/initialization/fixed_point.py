@@ -136,6 +136,10 @@ class InitResult:
     schedule: dict[str, tuple[float, ...]] = field(default_factory=dict)
     seconds_assemble: float = 0.0
     seconds_solve: float = 0.0
+    #: the Newton failure that stopped the initializer (after ``failure_cuts`` step cuts), if any:
+    #: its ``reason``, ``cells`` and per-iteration ``history`` of the failed step
+    failure: NewtonError | None = None
+    failure_cuts: int = 0
 
     @property
     def iterations(self) -> int:
@@ -216,6 +220,7 @@ def initialize(model, *, method: str | None = None, tolerance: float | None = No
             except NewtonError as e:
                 if not ctl.cut():
                     result.reference = ref
+                    result.failure, result.failure_cuts = e, max_cuts
                     result.stop_reason = (f"newton_failed ({e.reason}) in iteration {n} after {max_cuts} "
                                           f"step cuts (dt {step_dt:.3g} s, load factor {load:.3g}): {e}")
                     return result
@@ -289,6 +294,7 @@ def _naive(model, tol: float, nmax: int, ctl: StepControl, on_iteration) -> Init
                 break
             except NewtonError as e:
                 if not ctl.cut():
+                    out.failure, out.failure_cuts = e, ctl.max_cuts
                     out.stop_reason = (f"newton_failed ({e.reason}) in step {n} after {ctl.max_cuts} step cuts "
                                        f"(dt {step_dt:.3g} s, load factor {load:.3g}): {e}")
                     out.reference = _naive_reference(model, ref, dx)

@@ -568,15 +568,6 @@ def _run_scene(tables: Mapping[str, Any], overrides: Mapping[str, Any], label: s
     return out
 
 
-def _named_cells(message: str) -> list[int]:
-    """Fracture cells a Newton failure message names (cycling sequences or flipping cells)."""
-    cells = re.findall(r"cell (\d+): ", message)
-    if not cells:
-        m = re.search(r"flipping state repeatedly: \[([\d, ]*)", message)
-        cells = re.findall(r"\d+", m.group(1)) if m else []
-    return [int(c) for c in cells]
-
-
 def _counts(init) -> tuple[int, list[int], int, int, int]:
     if init is None:
         return 0, [], 0, 0, 0
@@ -639,16 +630,16 @@ def run_case(case: HardCase, tol: float = DEFAULT_TOL, **overrides: Any) -> Hard
         n, nw, c, f, z = _counts(r.init)
         iters, cuts, flips, frozen = iters + n, cuts + c, flips + f, max(frozen, z)
         newton.extend(nw)
-        if r.outcome == "stopped":  # the failed step is not in the history: read it from the message
-            m = re.search(r"after (\d+) step cuts", r.message)
-            k = re.search(r"did not converge in (\d+) iterations", r.message)
-            if m:
-                cuts += int(m.group(1))
-                values["failed_step_cuts"] = int(m.group(1))
-            if k:
-                newton.append(int(k.group(1)))
-                values["failed_step_newton_iterations"] = int(k.group(1))
-            values["failed_step_cells_named"] = len(_named_cells(r.message))
+        failure = getattr(r.init, "failure", None) if r.outcome == "stopped" else None
+        if failure is not None:  # the failed step is not in the history: it is kept with the failure
+            f_flips = int(sum(h.changed.size for h in failure.history))
+            cuts += r.init.failure_cuts
+            flips += f_flips
+            newton.append(len(failure.history))
+            values["failed_step_cuts"] = r.init.failure_cuts
+            values["failed_step_newton_iterations"] = len(failure.history)
+            values["failed_step_flips"] = f_flips
+            values["failed_step_cells_named"] = int(failure.cells.size)
         if case.variants:
             values.setdefault("variants", {})[r.label] = {
                 "outcome": r.outcome, "initializer_iterations": n, "newton_iterations": nw, "cuts": c,

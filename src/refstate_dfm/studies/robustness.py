@@ -78,8 +78,8 @@ def table(results: list, ablations: dict[str, dict[str, Any]] | None = None) -> 
         react = r.values.get("rigid_reaction")
         react = "–" if react is None else f"{react:.1e}"
         flips = str(r.flips)
-        if "failed_step_cells_named" in r.values:  # the failed step's flips are not kept, its cells are named
-            flips += f" (+ failed step: {r.values['failed_step_cells_named']} cells named)"
+        if "failed_step_cells_named" in r.values:  # the flips include the failed step's; its cells are named
+            flips += f" (failed step: {r.values['failed_step_cells_named']} cells named)"
         rows.append(f"| `{r.name}` | {r.feature} | {r.expected.split(' /')[0]} | {out} | "
                     f"{'yes' if r.as_expected else '**no**'} | {r.initializer_iterations} | {_newton(r)} | "
                     f"{r.cuts} | {flips} | {r.frozen} | {viol} | {react} | {angle} | {r.seconds:.1f} |")
