@@ -26,6 +26,7 @@ nav:
   - Mechanics discretization: mechanics_discretization.md
   - Contact mechanics: contact_mechanics.md
   - The model: model.md
+  - Adding an effect: adding_an_effect.md
   - Initialization: initialization.md
   - Salt Cove: salt_cove.md
   - Accuracy and cost: accuracy_cost.md

@@ -26,10 +26,8 @@ import numpy as np
 
 from refstate_dfm.data import salt_cove
 from refstate_dfm.discretization.stiffness import isotropic_stiffness
-from refstate_dfm.equations.contact_mechanics import (ContactMechanics, ContactParameters,
-                                                      default_contact_constant)
-from refstate_dfm.equations.mechanics import (build_mechanics_operators, floating_blocks, mechanics_bc,
-                                              traction_load)
+from refstate_dfm.equations.contact_mechanics import ContactMechanics, ContactParameters, default_contact_constant
+from refstate_dfm.equations.mechanics import build_mechanics_operators, floating_blocks, mechanics_bc, traction_load
 from refstate_dfm.geometry.cleanup import clean_network
 from refstate_dfm.geometry.mesher import mesh_network
 from refstate_dfm.geometry.network import read_network_csv
@@ -114,7 +112,8 @@ def main() -> None:
     args = ap.parse_args()
     print(f"# machine: {platform.machine()} {platform.processor()} python {platform.python_version()}")
     rows = [run(h, args.h_far, args.friction, args.linear_solver, args.profile) for h in args.h_fracture]
-    print(f"\n{'cells':>8} {'newton':>6} {'discretize_s':>12} {'assemble_s/it':>13} {'solve_s/it':>10} {'asm share':>9}")
+    print(f"\n{'cells':>8} {'newton':>6} {'discretize_s':>12} {'assemble_s/it':>13} {'solve_s/it':>10} "
+          f"{'asm share':>9}")
     for r in rows:
         print(f"{r['cells']:8d} {r['iterations']:6d} {r['discretize']:12.2f} {r['assemble']:13.3f} "
               f"{r['solve']:10.3f} {r['assemble'] / (r['assemble'] + r['solve']):9.2f}")

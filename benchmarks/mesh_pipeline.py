@@ -26,7 +26,8 @@ def main() -> None:
     args = ap.parse_args()
     box, segments = read_network_csv(salt_cove(vertical=True))
     print(f"# machine: {platform.machine()} {platform.processor()} python {platform.python_version()}")
-    print(f"{'h_frac':>7} {'cells':>8} {'frac':>6} {'clean_s':>8} {'gmsh_s':>8} {'grid_s':>8} {'grid/gmsh':>9} {'us/cell':>8}")
+    print(f"{'h_frac':>7} {'cells':>8} {'frac':>6} {'clean_s':>8} {'gmsh_s':>8} {'grid_s':>8} {'grid/gmsh':>9} "
+          f"{'us/cell':>8}")
     for h in args.sizes:
         t0 = time.perf_counter()
         network, _ = clean_network(segments, box, 1e-3)

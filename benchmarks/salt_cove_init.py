@@ -64,9 +64,11 @@ def path_dependence(hf: float, hfar: float) -> None:
         u = np.linalg.norm(f0["displacement"], axis=1)
         ds = np.linalg.norm(f["stress"] - f0["stress"], axis=1)  # rigid-motion invariant
         s0 = np.linalg.norm(f0["stress"], axis=1)
-        print(f"  friction {mu0} -> 0.6: |du0| far (>100 m) max {du[far].max():.2e} m (rel {du[far].max() / u[far].max():.1e}), "
+        print(f"  friction {mu0} -> 0.6: |du0| far (>100 m) max {du[far].max():.2e} m "
+              f"(rel {du[far].max() / u[far].max():.1e}), "
               f"near (<10 m) max {du[near].max():.2e} m (rel {du[near].max() / u[near].max():.1e}); "
-              f"stress difference far max {ds[far].max() / s0[far].max():.1e}, near {ds[near].max() / s0[near].max():.1e} (rel); "
+              f"stress difference far max {ds[far].max() / s0[far].max():.1e}, "
+              f"near {ds[near].max() / s0[near].max():.1e} (rel); "
               f"contact traction difference max {dt.max():.3e} Pa (rel {dt.max() / np.abs(f0['traction']).max():.1e}); "
               f"iterations {len(init.history)}")
 

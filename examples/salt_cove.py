@@ -41,9 +41,45 @@ from matplotlib.tri import Triangulation
 from scipy.spatial import cKDTree
 
 import refstate_dfm as rd
-from refstate_dfm.io.plotting import (network_bbox, plot_cell_field, plot_fracture_field, plot_history,
-                                      plot_mesh, plot_network)
+from refstate_dfm.io.plotting import (
+    network_bbox,
+    plot_cell_field,
+    plot_fracture_field,
+    plot_history,
+    plot_mesh,
+    plot_network,
+)
 
+# %% [markdown]
+# The scenes are looked up next to this file (`examples/scenes/`, when it runs as a script), in
+# `scenes/` or `examples/scenes/` below the working directory (Jupyter runs a notebook in its
+# own folder), and finally in the scenes shipped with the package (`refstate_dfm/scenes/`).
+
+# %%
+def find_scene(name: str = "salt_cove.toml"):
+    """The scene file ``name``: next to this notebook, below the working directory, or shipped
+    with the package; FileNotFoundError naming every place looked at. (Self-contained: the
+    tests execute this cell alone.)"""
+    import importlib.resources
+    from pathlib import Path
+
+    looked = []
+    if "__file__" in globals():  # a script (runpy, python salt_cove.py); not under nbclient
+        looked.append(Path(__file__).resolve().parent / "scenes" / name)
+    looked += [Path.cwd() / "scenes" / name, Path.cwd() / "examples" / "scenes" / name]
+    for path in looked:
+        if path.is_file():
+            return path
+    packaged = importlib.resources.files("refstate_dfm").joinpath("scenes").joinpath(name)
+    if packaged.is_file():
+        return Path(str(packaged))
+    places = ", ".join(str(p) for p in looked)
+    raise FileNotFoundError(f"scene {name!r} not found; looked in {places} and in the package "
+                            f"(refstate_dfm/scenes/{name}). Run the notebook from examples/ or set "
+                            "the working directory to the repository root.")
+
+
+# %%
 resolution = os.environ.get("SALT_COVE_RESOLUTION", "coarse")
 MESHES = {"coarse": {"mesh.h_fracture": 4.0, "mesh.h_far": 60.0},
           "paper": {"mesh.h_fracture": 1.0, "mesh.h_far": 30.0}}
@@ -53,13 +89,10 @@ overrides = MESHES[resolution]
 
 out_dir = Path(os.environ.get("SALT_COVE_OUT", "salt_cove_output"))
 out_dir.mkdir(parents=True, exist_ok=True)
-_candidates = [Path("scenes"), Path("examples") / "scenes"]
-if "__file__" in globals():
-    _candidates.insert(0, Path(__file__).resolve().parent / "scenes")
-scene_dir = next(p for p in _candidates if (p / "salt_cove.toml").is_file())
+scene_path = find_scene("salt_cove.toml")
 wall = {}
 results = {"resolution": resolution, "mesh": overrides}
-print(f"resolution {resolution}: {overrides}; output in {out_dir.resolve()}")
+print(f"resolution {resolution}: {overrides}; scene {scene_path}; output in {out_dir.resolve()}")
 
 # %% [markdown]
 # ## 1. Setup
@@ -70,7 +103,7 @@ print(f"resolution {resolution}: {overrides}; output in {out_dir.resolve()}")
 
 # %%
 t0 = time.perf_counter()
-scene = rd.load_scene(scene_dir / "salt_cove.toml", overrides=overrides)
+scene = rd.load_scene(scene_path, overrides=overrides)
 model = rd.build(scene)
 wall["build"] = time.perf_counter() - t0
 r, fr_par, fl, ld = scene.rock, scene.fracture, scene.fluid, scene.loads
@@ -79,7 +112,8 @@ print(f"rock: G = {r.shear_modulus / 1e9:.2f} GPa, lambda = {r.lame_lambda / 1e9
       f"phi0 = {r.porosity}, K = {r.permeability:.3g} m^2, rho_b = {r.density} kg/m^3")
 print(f"fractures: mu = {fr_par.friction}, dilation angle = {fr_par.dilation_angle} rad, "
       f"residual aperture = {fr_par.residual_aperture} m, reference aperture = {fr_par.reference_aperture} m")
-print(f"fluid: rho_w = {fl.density} kg/m^3, viscosity = {fl.viscosity} Pa s, compressibility = {fl.compressibility} 1/Pa")
+print(f"fluid: rho_w = {fl.density} kg/m^3, viscosity = {fl.viscosity} Pa s, "
+      f"compressibility = {fl.compressibility} 1/Pa")
 print(f"loads: g = {ld.gravity} m/s^2, lithostatic = {ld.lithostatic}, sxx/syy = {ld.horizontal_stress_ratio}, "
       f"hydrostatic datum y = {ld.hydrostatic_datum} m")
 print("cleaning:", model.mesh_report.cleaning.to_dict())
@@ -303,8 +337,9 @@ fig.savefig(out_dir / "path_dependence.png", dpi=130)
 # vertical stress is sigma_v = rho_b g d, so p / sigma_v = rho_w / rho_b. The total horizontal
 # stress is 25 % of sigma_v; the effective horizontal stress (Biot alpha = 1) is
 # sigma_h' = sigma_h - p = (0.25 - rho_w / rho_b) sigma_v, tensile when rho_w / rho_b > 0.25.
-# We compute these numbers, then try the initializer on `salt_cove_surface_datum.toml` and report
-# what happens (the stop reason is printed as the library gives it).
+# We compute these numbers, then try the initializer with the datum at the surface (the scene
+# `salt_cove.toml` with `loads.hydrostatic_datum = 0`, which is `salt_cove_surface_datum.toml`) and
+# report what happens (the stop reason is printed as the library gives it).
 
 # %%
 ratio = fl.density / r.density
@@ -323,8 +358,8 @@ results["datum_p_over_sigma_v"] = ratio
 
 t0 = time.perf_counter()
 # Newton is capped at 20 iterations here (the scene's 50 end the same way, only slower).
-scene_s = rd.load_scene(scene_dir / "salt_cove_surface_datum.toml",
-                        overrides={**overrides, "solver.max_newton_iterations": 20})
+scene_s = rd.load_scene(scene_path, overrides={**overrides, "loads.hydrostatic_datum": 0.0,
+                                               "solver.max_newton_iterations": 20})
 model_s = rd.build(scene_s)
 with np.errstate(all="ignore"):
     init_s = model_s.initialize()
@@ -378,7 +413,8 @@ for st in inj.states:
     times.append(st.time / 86400.0)
     dp_inj.append(float(fs_["fracture_pressure"][cell] - f0["fracture_pressure"][cell]))
     da_max.append(float((fs_["aperture_mech"] - a0).max()))
-    print(f"  t = {times[-1]:.0f} d: dp(injection cell) = {dp_inj[-1] / 1e6:.4f} MPa, max d a_mech = {da_max[-1]:.3e} m")
+    print(f"  t = {times[-1]:.0f} d: dp(injection cell) = {dp_inj[-1] / 1e6:.4f} MPa, "
+          f"max d a_mech = {da_max[-1]:.3e} m")
 fi = model.fields(inj.reference, inj.final.dx)
 fig = Figure(figsize=(11, 4), layout="constrained")
 ax1, ax2 = fig.subplots(1, 2)

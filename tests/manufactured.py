@@ -6,8 +6,8 @@ exact fields are derived symbolically, lambdified, and integrated with fixed qua
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 import sympy as sp
@@ -72,7 +72,7 @@ class FlowSolution:
 
     @classmethod
     def create(cls, p_expr: sp.Expr, K=((1.0, 0.0), (0.0, 1.0)),
-               vector_source=(0.0, 0.0)) -> "FlowSolution":
+               vector_source=(0.0, 0.0)) -> FlowSolution:
         K = np.array(K, dtype=float)
         Ks = sp.Matrix(K.tolist())
         fv = sp.Matrix(list(vector_source))

@@ -7,8 +7,8 @@ force is ``b = -div sigma``); mass ``d/dt(alpha div u + S p) + div q = f`` with 
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 import sympy as sp

@@ -8,16 +8,16 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from manufactured_mech import (T, X, Y, cell_integral, face_flux, face_traction, manufactured, rates,
-                               rel_l2)
-from test_mpsa import grid_family, skewed_grid, sides
+from manufactured_mech import T, X, Y, cell_integral, face_flux, face_traction, manufactured, rates, rel_l2
 from refstate_dfm.discretization.bc import ScalarBC
-from refstate_dfm.discretization.biot import BiotStepper, assemble_biot_system, biot
+from refstate_dfm.discretization.biot import biot
 from refstate_dfm.discretization.mechanics_bc import VectorBC
 from refstate_dfm.discretization.mpfa import mpfa
 from refstate_dfm.discretization.mpsa import mpsa
 from refstate_dfm.discretization.stiffness import isotropic_stiffness
+from refstate_dfm.equations.linear_biot import BiotStepper, LinearBiot, assemble_biot_system
 from refstate_dfm.grids.structured import rectangle_triangles
+from test_mpsa import grid_family, sides, skewed_grid
 
 
 def test_biot_mechanics_equal_mpsa():
@@ -89,7 +89,8 @@ def test_assemble_matches_stepper():
                 bc_p=rng.random(nf), bc_u_prev=rng.random(2 * nf), body_force=rng.random(2 * nc),
                 source=rng.random(nc))
     A, b = assemble_biot_system(d, fl, dt=0.1, storage=0.2, **data)
-    st = BiotStepper(d, fl, dt=0.1, storage=0.2)
+    assert BiotStepper is LinearBiot  # the former name stays an alias
+    st = LinearBiot(d, fl, dt=0.1, storage=0.2)
     u_prev, p_prev = data.pop("u_prev"), data.pop("p_prev")
     assert abs(A - st.matrix).max() == 0
     assert np.allclose(b, st.rhs(u_prev, p_prev, **data))
@@ -112,7 +113,7 @@ def biot_errors(g, dt, stabilization=True):
     xf, bnd = g.face_centers, g.boundary_faces
     d = biot(g, isotropic_stiffness(1.0, 1.0, nc), ALPHA, VectorBC.all_dirichlet(g))
     fl = mpfa(g, 1.0, ScalarBC.all_dirichlet(g))
-    st = BiotStepper(d, fl, dt=dt, storage=STORAGE, stabilization=stabilization, backend="scipy")
+    st = LinearBiot(d, fl, dt=dt, storage=STORAGE, stabilization=stabilization, backend="scipy")
     u, p = np.zeros(2 * nc), np.zeros(nc)
     gu_prev = np.zeros(2 * nf)
     nsteps = int(round(1.0 / dt))

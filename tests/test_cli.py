@@ -305,3 +305,34 @@ def test_plots(tiny_grid, tmp_path):
                  plot_mesh(mdg, tmp_path / "m.png"),
                  plot_mesh(mdg, tmp_path / "z.png", zoom_box=(4.0, 4.0, 6.0, 6.0))):
         assert path.read_bytes()[:4] == b"\x89PNG"
+
+
+# ----------------------------------------------------------------------------- exit codes by error class
+@pytest.mark.parametrize("error, code, head", [
+    ("input", 2, "refstate-dfm: error: the segment 3 is degenerate"),
+    ("newton", 1, "refstate-dfm: error: NewtonError: singular Jacobian at iteration 4: rows [7]"),
+    ("timestepping", 1, "refstate-dfm: error: TimeSteppingError: step 2 failed after 3 cuts"),
+])
+def test_errors_map_to_exit_codes_by_class(monkeypatch, capsys, tiny, error, code, head):
+    """InputError (any stage's) -> 2, NumericalError escaping a command -> 1; one line each."""
+    from refstate_dfm.errors import InputError
+    from refstate_dfm.solvers.newton import NewtonError
+    from refstate_dfm.solvers.timestepping import TimeSteppingError
+
+    newton_error = NewtonError("singular", "singular Jacobian at iteration 4:\n  rows [7]", [])
+    raised = {"input": InputError("the segment 3 is\ndegenerate"), "newton": newton_error,
+              "timestepping": TimeSteppingError("step 2 failed after 3 cuts", [], newton_error)}[error]
+
+    def fail(args):
+        raise raised
+
+    monkeypatch.setattr(cli, "_cmd_mesh", fail)
+    assert cli.main(["mesh", str(tiny)]) == code
+    captured = capsys.readouterr()
+    assert captured.out == "" and captured.err.splitlines() == [head]
+
+
+def test_study_input_error_exits_2():
+    """The studies raise InputErrors of their own (StudyError), not the command line's."""
+    line = one_error_line(run("study", "robustness", "--cases", "no_such_case"))
+    assert "no_such_case" in line and "--cases" in line

@@ -5,9 +5,16 @@ import numpy as np
 import pytest
 
 from refstate_dfm.ad import assert_jacobian, variable
-from refstate_dfm.constitutive.contact import (OPEN, SLIP, STICK, contact_state, friction_bound,
-                                               normal_complementarity, tangential_complementarity,
-                                               tangential_return_map)
+from refstate_dfm.constitutive.contact import (
+    OPEN,
+    SLIP,
+    STICK,
+    contact_state,
+    friction_bound,
+    normal_complementarity,
+    tangential_complementarity,
+    tangential_return_map,
+)
 
 C = 40.0
 MU = np.array([0.6, 0.6, 0.6])
@@ -84,7 +91,8 @@ def test_regimes_reduce_to_the_right_equations() -> None:
     r0 = tangential_complementarity(lt, variable("dt", np.array([0.0])), lnv, np.array([0.6]), C).val[0]
     assert r0 == pytest.approx(0.0, abs=1e-14)
     # open tangential: C_t = lambda_t
-    r = tangential_complementarity(variable("lt", np.array([0.2])), dt, variable("ln", np.array([0.1])), np.array([0.6]), C)
+    r = tangential_complementarity(variable("lt", np.array([0.2])), dt, variable("ln", np.array([0.1])),
+                                   np.array([0.6]), C)
     assert r.val[0] == pytest.approx(0.2)
 
 

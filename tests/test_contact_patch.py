@@ -4,6 +4,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from lattice import lattice_mesh
 from refstate_dfm.ad import assert_system_jacobian
 from refstate_dfm.discretization.stiffness import isotropic_stiffness
 from refstate_dfm.equations.contact_mechanics import ContactMechanics, ContactParameters, default_contact_constant
@@ -12,8 +13,6 @@ from refstate_dfm.geometry.cleanup import clean_network
 from refstate_dfm.geometry.mesher import mesh_network
 from refstate_dfm.grids.mdgrid import build_mdgrid
 from refstate_dfm.solvers.newton import NewtonOptions
-
-from lattice import lattice_mesh
 
 MU, LAM = 1.0e9, 1.5e9
 E = MU * (3 * LAM + 2 * MU) / (LAM + MU)

@@ -3,10 +3,9 @@ from __future__ import annotations
 
 import pytest
 
+from lattice import NETWORKS, lattice_mesh
 from refstate_dfm.equations.effects import EffectError, layout, operators_needed, resolve
 from refstate_dfm.grids.mdgrid import build_mdgrid
-
-from lattice import NETWORKS, lattice_mesh
 
 ALL = dict(mechanics=True, flow=True, contact=True, friction=True, dilation=True, gravity=True,
            fluid_compressibility=True)

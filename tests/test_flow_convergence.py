@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 import sympy as sp
 
-from manufactured import X, Y, FlowSolution, mesh_size, observed_rates, relative_l2_cells, relative_l2_faces
+from manufactured import FlowSolution, X, Y, mesh_size, observed_rates, relative_l2_cells, relative_l2_faces
 from refstate_dfm.discretization.bc import ScalarBC
 from refstate_dfm.discretization.mpfa import mpfa
 from refstate_dfm.discretization.tpfa import tpfa

@@ -5,8 +5,14 @@ import numpy as np
 import pytest
 
 from refstate_dfm.ad import AdArray, assert_jacobian, variable
-from refstate_dfm.constitutive.fluid import (Fluid, density, hydrostatic_pressure, mobility,
-                                             pressure_from_potential, pressure_potential)
+from refstate_dfm.constitutive.fluid import (
+    Fluid,
+    density,
+    hydrostatic_pressure,
+    mobility,
+    pressure_from_potential,
+    pressure_potential,
+)
 from refstate_dfm.constitutive.fracture import aperture_hydr, aperture_mech, gap, permeability_cubic
 
 RNG = np.random.default_rng(7)

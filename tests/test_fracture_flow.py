@@ -10,6 +10,8 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
+from lattice import lattice_mesh
+from manufactured import TRI_POINTS, TRI_WEIGHTS, integrate_faces
 from refstate_dfm.ad import assert_jacobian, variable
 from refstate_dfm.constitutive.fluid import Fluid, hydrostatic_pressure
 from refstate_dfm.constitutive.fracture import aperture_hydr, aperture_mech
@@ -17,14 +19,11 @@ from refstate_dfm.discretization import fracture_flow as ff
 from refstate_dfm.discretization.bc import ScalarBC
 from refstate_dfm.discretization.errors import BoundaryConditionError
 from refstate_dfm.equations import flow
+from refstate_dfm.equations.flow_problem import FlowProblem
 from refstate_dfm.geometry.cleanup import clean_network
 from refstate_dfm.geometry.mesher import mesh_network
 from refstate_dfm.grids.mdgrid import build_mdgrid
 from refstate_dfm.solvers.newton import NewtonOptions
-
-from flow_model import FlowModel
-from lattice import lattice_mesh
-from manufactured import TRI_POINTS, TRI_WEIGHTS, integrate_faces
 
 UNIT = (0.0, 0.0, 1.0, 1.0)
 WATER = Fluid(density_ref=1000.0, compressibility=0.0, pressure_ref=0.0, viscosity=1e-3)
@@ -166,8 +165,8 @@ def _solve_linear_case(mdg, method, a, k_m, p_of_x, dirichlet, *, fluid=WATER):
     fr = mdg.fracture
     fb = p_of_x(fr.nodes[ops.fracture.dirichlet_nodes])
     dp = np.ptp(fb) if fb.size else 1.0
-    model = FlowModel(ops, fluid, aperture=a, kappa_perp=k_m, fracture_bc_values=fb,
-                      pressure_scale=dp, flux_scale=k_m * dp)
+    model = FlowProblem(ops, fluid, aperture=a, kappa_perp=k_m, fracture_bc_values=fb,
+                        pressure_scale=dp, flux_scale=k_m * dp)
     res = model.solve(np.zeros(model.unknowns.total))
     assert res.converged
     return model, res
@@ -343,8 +342,8 @@ def _varela_errors(mdg, method: str = "mpfa") -> tuple[float, ...]:
     ops = flow.build_flow_operators(mdg, 1.0, bc, method)
     ya, yb = fr.nodes[fr.cell_nodes[:, 0], 1], fr.nodes[fr.cell_nodes[:, 1], 1]
     fsrc = (V.dbeta(yb) - V.dbeta(ya) - 2 * (V.int_beta(yb) - V.int_beta(ya))) * np.sign(yb - ya)
-    model = FlowModel(ops, UNIT_FLUID, aperture=1.0, kappa_perp=0.5, transmissivity=np.ones(fr.num_cells),
-                      source=V.cell_sources(g), fracture_source=fsrc, pressure_scale=1e-2, flux_scale=1e-2)
+    model = FlowProblem(ops, UNIT_FLUID, aperture=1.0, kappa_perp=0.5, transmissivity=np.ones(fr.num_cells),
+                        source=V.cell_sources(g), fracture_source=fsrc, pressure_scale=1e-2, flux_scale=1e-2)
     res = model.solve(np.zeros(model.unknowns.total))
     assert res.converged and res.iterations == 1
     s, fl = model.unknowns.split(res.x), model.fluxes(res.x)
@@ -439,8 +438,8 @@ def _plus(n: int, sides_high, sides_low, mdg=None):
         high |= {"left": xn[:, 0] < 1e-12, "right": xn[:, 0] > 1 - 1e-12,
                  "bottom": xn[:, 1] < 1e-12, "top": xn[:, 1] > 1 - 1e-12}[s]
     # a = 1e-4, k_f = 1e4 (T = 1), kappa_perp = 1e4: fractures 1e4 x more conductive than the matrix
-    model = FlowModel(ops, UNIT_FLUID, aperture=1e-4, kappa_perp=1e4, transmissivity=np.ones(fr.num_cells),
-                      fracture_bc_values=high.astype(float), pressure_scale=1.0, flux_scale=1.0)
+    model = FlowProblem(ops, UNIT_FLUID, aperture=1e-4, kappa_perp=1e4, transmissivity=np.ones(fr.num_cells),
+                        fracture_bc_values=high.astype(float), pressure_scale=1.0, flux_scale=1.0)
     res = model.solve(np.zeros(model.unknowns.total))
     assert res.converged
     return mdg, model, res
@@ -550,7 +549,9 @@ def random_spd(n: int, seed: int, k: float) -> np.ndarray:
 
 def hydrostatic_setup(mdg, method, fluid, gravity_form="potential"):
     g, fr = mdg.matrix, mdg.fracture
-    P = lambda x: hydrostatic_pressure(x, fluid, GRAVITY, (0.0, HBOX[3]), 1.0e5)
+    def P(x):
+        return hydrostatic_pressure(x, fluid, GRAVITY, (0.0, HBOX[3]), 1.0e5)
+
     wall = np.isin(np.arange(g.num_faces), mdg.interface.matrix_face)
     outer = g.boundary_faces & ~wall
     K = random_spd(g.num_cells, 5, 1e-15) if method == "mpfa" else 1e-15
@@ -558,10 +559,10 @@ def hydrostatic_setup(mdg, method, fluid, gravity_form="potential"):
                                     method, gravity=GRAVITY, gravity_form=gravity_form, fracture_dirichlet="matching")
     assert ops.fracture.dirichlet_nodes.size == 1
     aperture = np.random.default_rng(2).uniform(1e-4, 3e-4, fr.num_cells)
-    model = FlowModel(ops, fluid, porosity=np.random.default_rng(3).uniform(0.01, 0.2, g.num_cells),
-                      aperture=aperture, kappa_perp=1e-15, dt=3.15576e7,
-                      fracture_bc_values=P(fr.nodes[ops.fracture.dirichlet_nodes]),
-                      pressure_scale=fluid.density_ref * 9.81 * 100.0, flux_scale=1e-15 * 1e4)
+    model = FlowProblem(ops, fluid, porosity=np.random.default_rng(3).uniform(0.01, 0.2, g.num_cells),
+                        aperture=aperture, kappa_perp=1e-15, dt=3.15576e7,
+                        fracture_bc_values=P(fr.nodes[ops.fracture.dirichlet_nodes]),
+                        pressure_scale=fluid.density_ref * 9.81 * 100.0, flux_scale=1e-15 * 1e4)
     x = model.unknowns.join({"p": P(g.cell_centers), "p_f": P(fr.cell_centers),
                              "v_m": np.zeros(mdg.interface.num_cells)})
     return model, x
@@ -695,7 +696,9 @@ def conservation_model(method: str):
     mdg = build_mdgrid(mesh_network(net, HBOX, 5.0, 15.0), HBOX)
     g, fr = mdg.matrix, mdg.fracture
     fluid = Fluid(density_ref=1000.0, compressibility=1e-8, pressure_ref=1e5, viscosity=1e-3)
-    P = lambda x: hydrostatic_pressure(x, fluid, GRAVITY, (0.0, HBOX[3]), 1.0e5)
+    def P(x):
+        return hydrostatic_pressure(x, fluid, GRAVITY, (0.0, HBOX[3]), 1.0e5)
+
     d = np.zeros(g.num_faces, dtype=bool)
     d[mdg.side_faces("top")] = True
     d[mdg.side_faces("right")] = True
@@ -706,11 +709,12 @@ def conservation_model(method: str):
     src[rng.choice(g.num_cells, 5, replace=False)] = rng.uniform(-1e-3, 1e-3, 5)
     fsrc = np.zeros(fr.num_cells)
     fsrc[[0, fr.num_cells // 2]] = [2e-3, -5e-4]  # injection and production in fracture cells (kg/s)
-    model = FlowModel(ops, fluid, porosity=0.05, aperture=rng.uniform(1e-4, 5e-4, fr.num_cells),
-                      kappa_perp=1e-14, dt=86400.0, source=src, fracture_source=fsrc,
-                      fracture_bc_values=P(fr.nodes[ops.fracture.dirichlet_nodes]),
-                      pressure_scale=1e6, flux_scale=1e-14 * 1e4)
-    x0 = model.unknowns.join({"p": P(g.cell_centers), "p_f": P(fr.cell_centers), "v_m": np.zeros(mdg.interface.num_cells)})
+    model = FlowProblem(ops, fluid, porosity=0.05, aperture=rng.uniform(1e-4, 5e-4, fr.num_cells),
+                        kappa_perp=1e-14, dt=86400.0, source=src, fracture_source=fsrc,
+                        fracture_bc_values=P(fr.nodes[ops.fracture.dirichlet_nodes]),
+                        pressure_scale=1e6, flux_scale=1e-14 * 1e4)
+    x0 = model.unknowns.join({"p": P(g.cell_centers), "p_f": P(fr.cell_centers),
+                              "v_m": np.zeros(mdg.interface.num_cells)})
     return model, x0
 
 
@@ -798,7 +802,7 @@ def test_no_fractures_and_input_validation() -> None:
     g = mdg.matrix
     bc = ScalarBC.all_dirichlet(g, 1.0 - g.face_centers[:, 0])
     ops = flow.build_flow_operators(mdg, 1.0, bc, gravity=(0.0, -1.0), fracture_dirichlet="boundary")
-    model = FlowModel(ops, Fluid(1.0, 0.1, 0.0, 1.0), dt=1.0)
+    model = FlowProblem(ops, Fluid(1.0, 0.1, 0.0, 1.0), dt=1.0)
     assert model.unknowns.as_dict() == {"p": 72, "p_f": 0, "v_m": 0, "total": 72}
     assert model.solve(np.zeros(72)).converged
     with pytest.raises(ValueError, match="gravity_form"):

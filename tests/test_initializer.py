@@ -182,7 +182,8 @@ def test_salt_cove_coarse_converges_with_the_aperture_property(tmp_path) -> None
     model = rd.build(sc)
     init = model.initialize()
     f = model.fields(init.reference)
-    print(f"\nSalt Cove 4 m/60 m: {model.dofs()}, iterations {[(r.newton_iterations, r.open, r.stick, r.slip) for r in init.history]}")
+    print(f"\nSalt Cove 4 m/60 m: {model.dofs()}, iterations "
+          f"{[(r.newton_iterations, r.open, r.stick, r.slip) for r in init.history]}")
     assert init.converged, init.stop_reason
     assert np.all(f["aperture_mech"] == 0.0)
     np.testing.assert_array_equal(f["aperture_hydr"], sc.fracture.residual_aperture)

@@ -5,8 +5,14 @@ import numpy as np
 import pytest
 
 from refstate_dfm.ad import assert_jacobian, variable
-from refstate_dfm.constitutive.matrix import (biot_modulus_inverse, drained_bulk_modulus, porosity,
-                                              reference_porosity, reference_stress, total_stress)
+from refstate_dfm.constitutive.matrix import (
+    biot_modulus_inverse,
+    drained_bulk_modulus,
+    porosity,
+    reference_porosity,
+    reference_stress,
+    total_stress,
+)
 
 RNG = np.random.default_rng(3)
 

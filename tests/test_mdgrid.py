@@ -4,11 +4,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from lattice import NETWORKS, check_grid_invariants, lattice_mesh
 from refstate_dfm.grids import Grid, GridError
 from refstate_dfm.grids.mdgrid import FRACTURE_WALL, build_mdgrid
 from refstate_dfm.grids.structured import rectangle_triangles
-
-from lattice import NETWORKS, check_grid_invariants, lattice_mesh
 
 BOX = (0.0, 0.0, 1.0, 1.0)
 

@@ -9,12 +9,11 @@ import pytest
 import scipy.sparse as sps
 from scipy.sparse.csgraph import connected_components
 
+from lattice import check_grid_invariants
 from refstate_dfm.geometry.cleanup import clean_network
 from refstate_dfm.geometry.mesher import mesh_network
 from refstate_dfm.geometry.network import read_network_csv
 from refstate_dfm.grids.mdgrid import build_mdgrid
-
-from lattice import check_grid_invariants
 
 BOX = (0.0, 0.0, 10.0, 10.0)
 # segments, expected (blocks, holes), expected node-copy histogram of fracture nodes (copies > 2)

@@ -16,7 +16,8 @@ import pytest
 import refstate_dfm.discretization.mpfa as mpfa_module
 import refstate_dfm.discretization.tpfa as tpfa_module
 import refstate_dfm.equations.flow as flow_module
-import refstate_dfm.model as model_module
+import refstate_dfm.equations.mechanics as mechanics_module
+import refstate_dfm.equations.poromechanics as poromechanics_module
 from refstate_dfm.equations.flow import fracture_darcy_flux, fracture_transmissivity
 from refstate_dfm.equations.loads import bulk_density
 from refstate_dfm.grids.mdgrid import FRACTURE_WALL
@@ -139,8 +140,8 @@ def test_mechanics_only_scene_never_computes_a_flow_operator(monkeypatch) -> Non
 
 
 def test_flow_only_scene_never_computes_a_mechanics_operator(monkeypatch) -> None:
-    monkeypatch.setattr(model_module, "mpsa", _raise_mech)
-    monkeypatch.setattr(model_module, "biot", _raise_mech)
+    monkeypatch.setattr(mechanics_module, "mpsa", _raise_mech)  # where the effects discretize
+    monkeypatch.setattr(poromechanics_module, "biot", _raise_mech)
     m = build(paper_scene(dict(mechanics=False)))
     assert set(m.operators) == {"flow"}
     ref = m.zero_reference().updated(m.hydrostatic_state())
@@ -312,7 +313,8 @@ def test_hydrostatic_equilibrium_with_fractures(hydrostatic_run) -> None:
     X = m.state_values(ref1, r2.x)
     itf = m.mdg.interface
     a = m.fields(ref1, r2.x)["aperture_hydr"]
-    vm_scale = itf.cell_volumes * sc.fracture.normal_permeability * 2.0 / a[itf.fracture_cell] * rho_g * sc.mesh.h_fracture
+    vm_scale = (itf.cell_volumes * sc.fracture.normal_permeability * 2.0 / a[itf.fracture_cell] * rho_g
+                * sc.mesh.h_fracture)
     rel_vm = np.abs(X["v_m"] / vm_scale).max()
     qf = fracture_darcy_flux(m.operators["flow"], m.fluid, X["p_f"], fracture_transmissivity(a),
                              fracture_bc_values=m.fracture_bc)

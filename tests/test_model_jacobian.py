@@ -265,7 +265,8 @@ def test_full_jacobian_matches_finite_differences(method: str) -> None:
           f"{np.bincount(states, minlength=3)}), 1 intersection; FD check {seconds:.1f} s")
     print("  kink margins: " + ", ".join(f"{k} {v:.2g}" if isinstance(v, float) else f"{k} {v}"
                                         for k, v in mg.items()))
-    print(f"  scaled residual max {np.abs(calls[0]).max():.2e}; max |AD - FD| = {worst:.2e} (atol {ATOL:g}, rtol {RTOL:g})")
+    print(f"  scaled residual max {np.abs(calls[0]).max():.2e}; "
+          f"max |AD - FD| = {worst:.2e} (atol {ATOL:g}, rtol {RTOL:g})")
     nonzero = [r for r in report if r[3] > 0]
     for e, u, diff, amax in sorted(nonzero, key=lambda r: -r[2])[:8]:
         print(f"    {e:>18} / {u:<6} max|AD-FD| {diff:.1e}  max|J| {amax:.1e}")

@@ -9,8 +9,7 @@ import pytest
 import scipy.sparse.linalg as spla
 import sympy as sp
 
-from manufactured_mech import (X, Y, cell_integral, face_traction, manufactured, rates, refine_uniform,
-                               rel_l2)
+from manufactured_mech import X, Y, cell_integral, face_traction, manufactured, rates, refine_uniform, rel_l2
 from refstate_dfm.discretization.errors import BoundaryConditionError, DiscretizationError
 from refstate_dfm.discretization.mechanics_bc import VectorBC, normal_tangent_basis
 from refstate_dfm.discretization.mpsa import mpsa, stress_recovery_matrix
@@ -157,7 +156,8 @@ def test_heterogeneous_layers_piecewise_linear_exact():
         return np.where(y <= 0.5, a_lo * y, a_lo * 0.5 + a_up * (y - 0.5))
 
     bc = VectorBC.all_dirichlet(g)
-    vec = np.where(g.boundary_faces[:, None], np.column_stack([0 * g.face_centers[:, 0], uy(g.face_centers[:, 1])]), 0).ravel()
+    vec = np.where(g.boundary_faces[:, None],
+                   np.column_stack([0 * g.face_centers[:, 0], uy(g.face_centers[:, 1])]), 0).ravel()
     d = mpsa(g, isotropic_stiffness(mu, lam, g.num_cells), bc)
     u = solve_elasticity(g, d, vec)
     err = np.abs(u[1::2] - uy(g.cell_centers[:, 1])).max() + np.abs(u[0::2]).max()
@@ -236,7 +236,7 @@ def reference_mpsa(g, stiff, dmask, nmask, basis, alpha, eta=1 / 3):
                         q = np.zeros(ncol)
                         r[4 * loc[c0]:4 * loc[c0] + 4] += (Nop(n) @ cs[c0])[t]
                         r[4 * loc[c1]:4 * loc[c1] + 4] -= (Nop(n) @ cs[c1])[t]
-                        for i, c in enumerate(cells):
+                        for i, _c in enumerate(cells):
                             r[4 * i:4 * i + 4] += wn[i] * (Nop(n) @ (ca[c0] - ca[c1]))[t]
                         q[2 * nc + 2 * nf + c0] += alpha[c0] * n[t]
                         q[2 * nc + 2 * nf + c1] -= alpha[c1] * n[t]
@@ -263,7 +263,7 @@ def reference_mpsa(g, stiff, dmask, nmask, basis, alpha, eta=1 / 3):
                         else:
                             r[4 * loc[c0]:4 * loc[c0] + 4] = E[k] @ Nop(n) @ cs[c0]
                             if with_ca_neu:
-                                for i, c in enumerate(cells):
+                                for i, _c in enumerate(cells):
                                     r[4 * i:4 * i + 4] += wn[i] * (E[k] @ Nop(n) @ ca[c0])
                             q[2 * nc + 2 * f + k] = 0.5
                             q[2 * nc + 2 * nf + c0] += alpha[c0] * (E[k] @ n)

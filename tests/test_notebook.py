@@ -4,12 +4,17 @@ numbers it writes to results.json.
 The jupytext percent file is converted in memory and executed with nbclient on the ``python3``
 kernel. If that kernel spec is not installed, the same file is run as a script in a subprocess
 (``python -m runpy``-style, via ``runpy.run_path``) with the same environment; the notebook code
-does not depend on IPython.
+does not depend on IPython. Either way the working directory is a temporary folder (not
+``examples/``), so the notebook must find its scene by itself: under nbclient (no ``__file__``)
+the packaged ``refstate_dfm/scenes/salt_cove.toml``, as a script the one next to the file. The
+cheap ``test_find_scene_*`` tests execute only the notebook's lookup cell.
 """
 from __future__ import annotations
 
+import importlib.resources
 import json
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -20,8 +25,8 @@ REPO = Path(__file__).resolve().parents[1]
 NOTEBOOK = REPO / "examples" / "salt_cove.py"
 
 
-def _execute(out_dir: Path, data_dir: Path) -> str:
-    """Run the notebook; return which runner was used."""
+def _execute(out_dir: Path, data_dir: Path, cwd: Path) -> str:
+    """Run the notebook with the working directory ``cwd``; return which runner was used."""
     env = {"SALT_COVE_OUT": str(out_dir), "SALT_COVE_RESOLUTION": "coarse", "REFSTATE_DFM_DATA": str(data_dir),
            "MPLBACKEND": "Agg"}
     jupytext = pytest.importorskip("jupytext")
@@ -39,7 +44,7 @@ def _execute(out_dir: Path, data_dir: Path) -> str:
         os.environ.update(env)
         try:
             client = nbclient.NotebookClient(nb, kernel_name="python3", timeout=600,
-                                             resources={"metadata": {"path": str(NOTEBOOK.parent)}})
+                                             resources={"metadata": {"path": str(cwd)}})
             client.execute()
         finally:
             for k, v in old.items():
@@ -49,7 +54,7 @@ def _execute(out_dir: Path, data_dir: Path) -> str:
                     os.environ[k] = v
         return "nbclient"
     code = f"import runpy; runpy.run_path({str(NOTEBOOK)!r}, run_name='__main__')"
-    subprocess.run([sys.executable, "-c", code], cwd=NOTEBOOK.parent, env={**os.environ, **env}, check=True,
+    subprocess.run([sys.executable, "-c", code], cwd=cwd, env={**os.environ, **env}, check=True,
                    timeout=600)
     return "runpy"
 
@@ -57,7 +62,7 @@ def _execute(out_dir: Path, data_dir: Path) -> str:
 @pytest.fixture(scope="module")
 def results(tmp_path_factory, data_dir):
     out = tmp_path_factory.mktemp("salt_cove")
-    runner = _execute(out, data_dir)
+    runner = _execute(out, data_dir, cwd=tmp_path_factory.mktemp("salt_cove_cwd"))
     res = json.loads((out / "results.json").read_text())
     res["_runner"] = runner
     res["_out"] = str(out)
@@ -113,3 +118,56 @@ def test_forward_runs(results):
     assert fw["rest_max_dx"] < 1e-8 and fw["rest_max_dp"] < 1e-3 and fw["rest_max_du"] < 1e-10
     dp = fw["injection_dp"]
     assert dp[0] > 0.0 and all(b > a for a, b in zip(dp, dp[1:]))
+
+
+def _lookup_cell() -> str:
+    """The source of the notebook cell that defines ``find_scene`` (self-contained)."""
+    cells = re.split(r"^# %%.*$", NOTEBOOK.read_text(encoding="utf-8"), flags=re.M)
+    (cell,) = [c for c in cells if "def find_scene(" in c]
+    return cell
+
+
+def _find_scene(name: str, script: bool):
+    ns = {"__name__": "salt_cove_lookup"}
+    if script:
+        ns["__file__"] = str(NOTEBOOK)
+    exec(compile(_lookup_cell(), str(NOTEBOOK), "exec"), ns)
+    return ns["find_scene"](name)
+
+
+def test_find_scene_as_a_script_from_another_folder(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    assert _find_scene("salt_cove.toml", script=True) == REPO / "examples" / "scenes" / "salt_cove.toml"
+    assert _find_scene("single_fracture.toml", script=True).parent == REPO / "examples" / "scenes"
+
+
+def test_find_scene_without_file_uses_the_working_directory_then_the_package(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    packaged = importlib.resources.files("refstate_dfm").joinpath("scenes").joinpath("salt_cove.toml")
+    assert _find_scene("salt_cove.toml", script=False) == Path(str(packaged))
+    (tmp_path / "scenes").mkdir()
+    (tmp_path / "scenes" / "salt_cove.toml").write_text("# local copy\n")
+    assert _find_scene("salt_cove.toml", script=False) == tmp_path / "scenes" / "salt_cove.toml"
+    monkeypatch.chdir(REPO)
+    assert _find_scene("salt_cove.toml", script=False) == REPO / "examples" / "scenes" / "salt_cove.toml"
+
+
+def test_find_scene_names_what_it_looked_for(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(FileNotFoundError) as info:
+        _find_scene("no_such_scene.toml", script=False)
+    msg = str(info.value)
+    assert "'no_such_scene.toml'" in msg
+    assert str(tmp_path / "scenes" / "no_such_scene.toml") in msg
+    assert str(tmp_path / "examples" / "scenes" / "no_such_scene.toml") in msg
+    assert "refstate_dfm/scenes/no_such_scene.toml" in msg
+
+
+def test_surface_datum_scene_is_salt_cove_with_the_datum_at_the_surface(repo_root):
+    """The notebook derives its surface-datum run from salt_cove.toml (the packaged scene has no
+    surface-datum file); it must be the example scene salt_cove_surface_datum.toml."""
+    from refstate_dfm import load_scene
+
+    scenes = repo_root / "examples" / "scenes"
+    derived = load_scene(scenes / "salt_cove.toml", overrides={"loads.hydrostatic_datum": 0.0})
+    assert derived.to_dict() == load_scene(scenes / "salt_cove_surface_datum.toml").to_dict()

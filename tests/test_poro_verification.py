@@ -9,15 +9,15 @@ import pytest
 
 from manufactured_mech import rates, refine_uniform
 from refstate_dfm.discretization.bc import ScalarBC
-from refstate_dfm.discretization.biot import BiotStepper, biot
+from refstate_dfm.discretization.biot import biot
 from refstate_dfm.discretization.mechanics_bc import VectorBC
 from refstate_dfm.discretization.mpfa import mpfa
 from refstate_dfm.discretization.stiffness import isotropic_stiffness
+from refstate_dfm.equations.linear_biot import LinearBiot
 from refstate_dfm.grids.structured import rectangle_triangles
 from refstate_dfm.solvers.linear import solve
 from refstate_dfm.verification.analytic import mandel_constants, mandel_exact
 from refstate_dfm.verification.problems import box_sides, mandel
-
 
 # ------------------------------------------------------------------ 1b Terzaghi
 TZ = dict(lam=1.65e9, mu=1.475e9, F=6e8, k=9.86e-14, muf=1e-3, h=1.0)
@@ -56,8 +56,8 @@ def terzaghi(nx, ny, nsteps, times=(0.15, 0.3), *, k=None, stabilization=True, s
         u, p, gprev = np.zeros(2 * nc), np.zeros(nc), np.zeros(2 * nf)
     out, t = [], 0.0
     for tend in times:
-        st = BiotStepper(d, fl, dt=(tend - t) / nsteps, storage=0.0, stabilization=stabilization,
-                         backend="scipy")
+        st = LinearBiot(d, fl, dt=(tend - t) / nsteps, storage=0.0, stabilization=stabilization,
+                        backend="scipy")
         for _ in range(nsteps):
             u, p = st.step(u, p, bc_u=gu, bc_u_prev=gprev, bc_p=np.zeros(nf))
             gprev = gu

@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 
 import refstate_dfm as rd
+from lattice import lattice_mesh
 from refstate_dfm.equations.rock import rock_fields
 from refstate_dfm.grids.mdgrid import build_mdgrid
 from refstate_dfm.scene import SceneError
-from lattice import lattice_mesh
 
 MU, LAM = 16.8e9, 19.73e9
 SCENE = """

@@ -366,9 +366,11 @@ def test_malformed_fractures(text, needles):
 
 
 @pytest.mark.parametrize("text, needles", [
-    ('[initialization.schedule]\n"fracture.frictoin" = [0.0]', ["fracture.frictoin", "did you mean 'fracture.friction'"]),
+    ('[initialization.schedule]\n"fracture.frictoin" = [0.0]',
+     ["fracture.frictoin", "did you mean 'fracture.friction'"]),
     ('[initialization.schedule]\n"solver.linear_solver" = [1.0]', ["solver.linear_solver", "not a numeric scene key"]),
-    ('[initialization.schedule]\n"fracture.friction" = ["a", "b"]', ["initialization.schedule.fracture.friction[0]", "number"]),
+    ('[initialization.schedule]\n"fracture.friction" = ["a", "b"]',
+     ["initialization.schedule.fracture.friction[0]", "number"]),
     ('[initialization.schedule]\n"fracture.friction" = []', ["fracture.friction", "non-empty list"]),
     ('[initialization.schedule]\n"fracture.friction" = 0.6', ["fracture.friction", "list"]),
     ('[initialization.schedule]\n"fracture.friction" = [0.0, -0.6]', ["fracture.friction[1]", ">= 0"]),

@@ -22,11 +22,17 @@ import numpy as np
 import pytest
 import scipy.sparse as sps
 
-from refstate_dfm.ad import assert_jacobian
+from refstate_dfm.ad import assert_jacobian, variable
 from refstate_dfm.ad import functions as af
-from refstate_dfm.ad import variable
-from refstate_dfm.constitutive.contact import (FREE, OPEN, SLIP, STICK, normal_complementarity,
-                                               tangential_complementarity, tangential_return_map)
+from refstate_dfm.constitutive.contact import (
+    FREE,
+    OPEN,
+    SLIP,
+    STICK,
+    normal_complementarity,
+    tangential_complementarity,
+    tangential_return_map,
+)
 from refstate_dfm.model import build
 from refstate_dfm.scene import SceneError
 from refstate_dfm.solvers.newton import NewtonError, NewtonOptions, newton
@@ -121,8 +127,16 @@ def test_cycling_guard_on_the_contact_problem() -> None:
     With freeze_after = 3 cells are frozen (up to 12); the frozen solution is not consistent,
     so the guard unfreezes them and Newton converges from there (22 iterations, measured) to a
     state that satisfies the Coulomb conditions."""
-    from test_contact_robustness import (ANCHORED, DX, DY, check_coulomb, inclined_segment, operators, solve,
-                                         top_displacement)
+    from test_contact_robustness import (
+        ANCHORED,
+        DX,
+        DY,
+        check_coulomb,
+        inclined_segment,
+        operators,
+        solve,
+        top_displacement,
+    )
 
     ops = operators(inclined_segment(), ANCHORED)
     bcv = top_displacement(ops.mdg, DX, DY)
@@ -210,22 +224,24 @@ def _scene(extra: str):
 
 def test_fixed_point_load_ramping_rescues_a_large_load() -> None:
     """A 100 MPa background shear applied at once without the improved first guess: with a
-    budget of 30 Newton iterations the first fixed-point iteration fails (measured: 'cycling'
-    by the guard; 43 iterations would be needed with 50) however small dt is, since the
-    mechanical load does not depend on dt. Without cutting (max_step_cuts = 0) the initializer
-    stops with newton_failed; with it the load is ramped (measured: 2 cuts, load 0.25, 0.5,
-    1.0 with 23, 8, 8 Newton iterations), dt grows back to the scene step and the stopping rule
-    is met at the full step and load."""
-    m = build(_scene(SHEAR + "[solver]\nmax_newton_iterations = 30"))
+    budget of 12 Newton iterations the first fixed-point iteration fails (measured: 15 would be
+    needed) however small dt is, since the mechanical load does not depend on dt. Without cutting
+    (max_step_cuts = 0) the initializer stops with newton_failed; with it the load is ramped
+    (measured: 3 cuts, loads 0.125, 0.25, 0.5, 1.0 with 8, 6, 5, 10 Newton iterations), dt grows
+    back to the scene step and the stopping rule is met at the full step and load. (The budget
+    was 30 before the constitutive-layer redesign: the semi-smooth Newton path changed at a
+    round-off-level kink, from 43 iterations with cycling to 15; the converged states agree.)"""
+    m = build(_scene(SHEAR + "[solver]\nmax_newton_iterations = 12"))
     off = m.initialize(improved_first_guess=False, max_step_cuts=0)
     assert not off.converged and off.stop_reason.startswith("newton_failed (")
     assert "in iteration 1 after 0 step cuts" in off.stop_reason
     # the failure is kept: its reason, named cells and the failed step's Newton history
     assert off.failure is not None and off.failure_cuts == 0 and off.stop_reason.startswith(
-        f"newton_failed ({off.failure.reason})") and len(off.failure.history) == 30
+        f"newton_failed ({off.failure.reason})") and len(off.failure.history) == 12
     on = m.initialize(improved_first_guess=False)
     h = on.history
-    print(f"\nwithout cuts: {off.stop_reason[:110]}\nwith: {[(r.cuts, r.load_factor, r.time_step, r.newton_iterations, r.flips) for r in h]}")
+    steps = [(r.cuts, r.load_factor, r.time_step, r.newton_iterations, r.flips) for r in h]
+    print(f"\nwithout cuts: {off.stop_reason[:110]}\nwith: {steps}")
     assert on.converged, on.stop_reason
     assert sum(r.cuts for r in h) >= 1 and h[0].load_factor < 1.0
     loads = [r.load_factor for r in h]
@@ -247,7 +263,8 @@ def test_naive_load_ramping_rescues_a_large_instantaneous_load() -> None:
     assert not off.converged and "newton_failed" in off.stop_reason
     on = m.initialize(method="naive")
     h = on.history
-    print(f"\nnaive without cuts: {off.stop_reason[:100]}\nwith: {[(r.cuts, r.load_factor, r.time_step, r.newton_iterations) for r in h]}")
+    steps = [(r.cuts, r.load_factor, r.time_step, r.newton_iterations) for r in h]
+    print(f"\nnaive without cuts: {off.stop_reason[:100]}\nwith: {steps}")
     assert on.converged, on.stop_reason
     assert h[0].cuts >= 1 and h[0].load_factor < 1.0 and h[-1].load_factor == 1.0
     assert h[-1].newton_iterations <= 1

@@ -10,6 +10,7 @@ import time
 
 import pytest
 
+from refstate_dfm.solvers.linear import LinearSolverError, pardiso_available
 from refstate_dfm.studies.verification_cases import CASES, STAGES, observed_orders, run_case
 
 # Formal order of each case's error at the default options: Mandel's O(h) + O(dt) with dt ∝ h
@@ -116,23 +117,30 @@ def test_runs_are_deterministic(coarse) -> None:
 
 def test_non_default_options() -> None:
     """Non-default options run and are reported; TPFA (inconsistent on triangles) is less accurate
-    in p than MPFA.
-
-    pardiso and SuperLU agree to round-off amplified by the conditioning of the unscaled Biot
-    matrix (stiffness ~1e9 Pa against k dt / mu_f ~1e-9 m^2/Pa): measured 2.8e-9 in the
-    relative p error, i.e. 2e-7 of the error itself; 1e-7 leaves a margin of 30.
-    """
+    in p than MPFA. (The pardiso option: ``test_pardiso_agrees_with_superlu``.)"""
     base = run_case("mandel", 5)
-    par = run_case("mandel", 5, linear_solver="pardiso")
-    assert par["options"]["linear_solver"] == "pardiso"
-    for k, v in base["errors"].items():
-        assert abs(par["errors"][k] - v) <= 1e-7
     tp = run_case("mandel", 5, discretization="tpfa", dt="h2")
     assert tp["options"] == {"dt": "h2", "discretization": "tpfa", "linear_solver": "scipy"}
     assert tp["errors"]["p"] > base["errors"]["p"]
     one = run_case("inclined_crack", 5, positions=1, newton_tolerance=1e-4, linear_solver="scipy")
     assert one["options"] == {"newton_tolerance": 1e-4, "linear_solver": "scipy", "positions": 1}
     assert len(one["newton_iterations"]) == 1
+
+
+def test_pardiso_agrees_with_superlu() -> None:
+    """pardiso and SuperLU agree to round-off amplified by the conditioning of the unscaled Biot
+    matrix (stiffness ~1e9 Pa against k dt / mu_f ~1e-9 m^2/Pa): measured 2.8e-9 in the
+    relative p error, i.e. 2e-7 of the error itself; 1e-7 leaves a margin of 30. Without
+    pypardiso the option must fail with the error naming the missing package."""
+    if not pardiso_available():
+        with pytest.raises(LinearSolverError, match="pypardiso is not installed"):
+            run_case("mandel", 5, linear_solver="pardiso")
+        pytest.skip("pypardiso not installed: no pardiso run to compare with SuperLU")
+    base = run_case("mandel", 5)
+    par = run_case("mandel", 5, linear_solver="pardiso")
+    assert par["options"]["linear_solver"] == "pardiso"
+    for k, v in base["errors"].items():
+        assert abs(par["errors"][k] - v) <= 1e-7
 
 
 def test_observed_orders_groups_by_options() -> None:

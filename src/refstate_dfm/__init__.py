@@ -9,9 +9,20 @@ Public entry points (DESIGN §7)::
     init = model.initialize()               # InitResult: .reference (X0), .history, .converged
     res = model.run(init.reference)         # forward schedule from X0
     model.export(init.reference, "out/")    # VTU files
+
+Extending the constitutive layer and the physics (DESIGN §5, §7)::
+
+    rd.laws()                                              # registered laws per quantity
+    rd.register_law("fracture.permeability", "mine", fn)   # the scene can then name it
+    rd.check_law("fracture.permeability", "mine", a)       # FD check of its derivative
+    rd.register_effect(MyEffect())                         # a new effect (docs/adding_an_effect.md)
 """
-from .data import DataError, salt_cove
+from .constitutive import check_law, laws, register_law
 from .constitutive.reference import ReferenceState
+from .data import DataError, salt_cove
+from .equations.effects import Coupling, Effect, register_effect
+from .equations.effects import effects as effects  # noqa: PLC0414  (rd.effects(): the registry)
+from .errors import InputError, NumericalError, RefstateError
 from .initialization.fixed_point import InitResult
 from .meshing import MeshReport, build_grid
 from .model import Model, RunResult, build
@@ -31,6 +42,11 @@ __version__ = "0.1.0"
 __all__ = [
     "__version__",
     "DataError",
+    "Coupling",
+    "Effect",
+    "InputError",
+    "NumericalError",
+    "RefstateError",
     "InitResult",
     "Model",
     "ReferenceState",
@@ -40,6 +56,11 @@ __all__ = [
     "Scene",
     "SceneError",
     "build_grid",
+    "check_law",
+    "effects",
+    "laws",
+    "register_effect",
+    "register_law",
     "check_effects",
     "load_scene",
     "load_scene_text",

@@ -2,9 +2,15 @@
 
 Subcommands: ``mesh SCENE`` (clean, mesh, build the grids), ``init SCENE`` (the initializer),
 ``run SCENE`` (initializer, then the forward schedule), ``demo`` (the Salt Cove
-initialization at a modest resolution) and ``study accuracy|robustness`` (refstate_dfm.studies). Bad input exits with code 2 and one line
+initialization at a modest resolution) and ``study accuracy|robustness`` (refstate_dfm.studies).
+
+Exit codes follow the error hierarchy of :mod:`refstate_dfm.errors`, by class: bad input (an
+:class:`~refstate_dfm.errors.InputError`, a missing file) exits with code 2 and one line
 ``refstate-dfm: error: ...`` on stderr; nothing is written to ``--out`` unless every stage
-succeeded. An initializer that does not converge writes its summary and exits with code 1.
+succeeded. An initializer that does not converge writes its summary and exits with code 1; a
+solver failure (:class:`~refstate_dfm.errors.NumericalError`) that escapes a command exits with
+code 1 and one line ``refstate-dfm: error: NewtonError: ...`` naming it. Nothing below this
+module imports it.
 """
 from __future__ import annotations
 
@@ -25,7 +31,8 @@ import numpy as np
 
 from . import __version__
 from .data import DataError, synthetic_network
-from .scene import Scene, SceneError, load_scene, load_scene_text, parse_overrides, scene_from_dict
+from .errors import InputError, NumericalError
+from .scene import Scene, load_scene, load_scene_text, parse_overrides, scene_from_dict
 
 __all__ = ["main", "build_parser"]
 
@@ -34,25 +41,13 @@ PROG = "refstate-dfm"
 DEMO_OVERRIDES = {"mesh.h_fracture": 2.0, "mesh.h_far": 50.0}
 
 
-class CLIError(Exception):
+class CLIError(InputError):
     """A user error detected by the command line itself (e.g. --out is a file)."""
 
 
-def _known_errors() -> tuple[type[BaseException], ...]:
-    """Errors that mean bad input (exit 2), not a bug: the stage modules' own error types."""
-    errors: list[type[BaseException]] = [SceneError, DataError, FileNotFoundError, CLIError]
-    for module, name in (("geometry.network", "NetworkError"), ("geometry.cleanup", "NetworkError"),
-                         ("geometry.mesher", "MeshError"), ("grids.grid", "GridError"),
-                         ("equations.mechanics", "MechanicsSetupError"),
-                         ("initialization.fixed_point", "InitializationError"),
-                         ("discretization.errors", "DiscretizationError")):
-        try:
-            mod = importlib.import_module(f"refstate_dfm.{module}")
-        except ImportError:
-            continue
-        if isinstance(err := getattr(mod, name, None), type) and issubclass(err, BaseException):
-            errors.append(err)
-    return tuple(dict.fromkeys(errors))
+#: errors that mean bad input (exit 2, one line): the library's input errors (``SceneError``,
+#: ``DataError``, ``NetworkError``, ``MeshError``, ... all derive from InputError) and a missing file
+INPUT_ERRORS: tuple[type[BaseException], ...] = (InputError, FileNotFoundError)
 
 
 # --------------------------------------------------------------------------------------------
@@ -438,16 +433,22 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+def _one_line(error: BaseException) -> str:
+    """The message of ``error`` on one line (its class name when it has none)."""
+    return " ".join(str(error).split()) or type(error).__name__
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of ``refstate-dfm``; returns the exit code."""
     args = build_parser().parse_args(argv)
-    known = _known_errors()
     try:
         return int(args.func(args))
-    except known as e:
-        message = " ".join(str(e).split()) or type(e).__name__
-        print(f"{PROG}: error: {message}", file=sys.stderr)
+    except INPUT_ERRORS as e:
+        print(f"{PROG}: error: {_one_line(e)}", file=sys.stderr)
         return 2
+    except NumericalError as e:  # a solver failed: name the failure, no traceback
+        print(f"{PROG}: error: {type(e).__name__}: {_one_line(e)}", file=sys.stderr)
+        return 1
     except KeyboardInterrupt:
         print(f"{PROG}: interrupted", file=sys.stderr)
         return 130

@@ -21,6 +21,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .errors import InputError
+
 __all__ = ["DataError", "SALT_COVE_FILES", "SHA256", "BASE_URL", "ENV_DATA", "ENV_CACHE",
            "salt_cove", "cache_dir", "sha256_of", "download_bytes", "synthetic_network"]
 
@@ -41,8 +43,11 @@ SHA256: dict[str, str] = {
 DOWNLOAD_TIMEOUT = 30.0  # seconds
 
 
-class DataError(RuntimeError):
-    """A data file can be neither found nor downloaded, or its checksum is wrong."""
+class DataError(InputError, RuntimeError):
+    """A data file can be neither found nor downloaded, or its checksum is wrong.
+
+    An input error (the data must be supplied); also a ``RuntimeError``, as before
+    :mod:`refstate_dfm.errors` existed."""
 
 
 def sha256_of(path: Path) -> str:

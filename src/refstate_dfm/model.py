@@ -1,83 +1,91 @@
-"""The mixed-dimensional poromechanics model of a scene, built from the effects it names.
+"""The mixed-dimensional poromechanics model of a scene, assembled from the effects it names.
 
-``build(scene)`` meshes the scene, discretizes only the operators its effects use and returns a
-:class:`Model` whose residual is the paper's ``G(dX; dX_prev, X0, t)`` (eqs. (4a)–(4r)): all
-unknowns are increments ``dX`` over a :class:`ReferenceState` ``X0``, and every constitutive
-law is expanded around X0 (aperture, gap, porosity; the stress by linearity of the discrete
-operators). The same residual serves the forward model and the initializer (DESIGN §4).
+``build(scene)`` meshes the scene and returns a :class:`Model`: the active effects
+(``equations/effects.py``) discretize the operators they need, and the residual is the paper's
+``G(dX; dX_prev, X0, t)`` (eqs. (4a)–(4r)), the sum of the terms the effects add, each calling the
+laws of ``constitutive/`` that the scene names. All unknowns are increments ``dX`` over a
+:class:`ReferenceState` ``X0``. The same residual serves the forward model and the initializer
+(DESIGN §4). The model knows no physics: it orders the effects' unknowns and equations, evaluates
+their terms, stacks the Jacobian and hands it to Newton.
 """
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import TYPE_CHECKING, Any, TypedDict
 
 import numpy as np
 import scipy.sparse as sps
 
 from .ad import AdArray
-from .ad import functions as af
-from .constitutive.contact import contact_state
-from .constitutive.matrix import biot_modulus_inverse, reference_porosity
+from .constitutive.laws import QUANTITIES, LawSet
 from .constitutive.reference import ReferenceState
-from .discretization.biot import biot
-from .discretization.mpsa import mpsa
-from .discretization.stiffness import isotropic_stiffness
 from .equations import effects as fx
-from .equations.contact_mechanics import ContactParameters, _selector, contact_equations, default_contact_constant
 from .equations.dofs import stack
-from .equations.flow import build_flow_operators, fracture_mass, interface_flux, matrix_darcy_flux, matrix_mass
-from .equations.loads import MechanicsLoads, flow_bc, fluid_model, hydrostatic, mechanics_loads
-from .equations.mechanics import (build_linear_balance, build_mechanics_operators, floating_blocks,
-                                  reject_floating_blocks, rigid_constraints)
+from .equations.mechanics import floating_blocks
+from .equations.parameters import Parameters
 from .equations.rock import rock_fields
 from .grids.mdgrid import MixedDimensionalGrid
-from .scene import Scene
+from .scene import Scene, SceneError
 from .solvers.linear import DirectSolver
-from .solvers.newton import NewtonOptions, NewtonResult, newton
+from .solvers.newton import NewtonOptions, NewtonResult, newton, residual_tolerance
 
+if TYPE_CHECKING:  # pragma: no cover
+    import scipy.sparse
+
+    from .discretization.biot import BiotDiscretization
+    from .equations.flow import FlowOperators
+    from .equations.mechanics import BalanceOperators, MechanicsOperators
+
+
+class ModelOperators(TypedDict, total=False):
+    """What the built-in effects discretize, by key (registered effects add their own keys)."""
+
+    mechanics: MechanicsOperators  # MPSA-W on the split grid + interface operators (mechanics)
+    balance: BalanceOperators  # precomputed momentum / force-balance rows (mechanics)
+    biot: BiotDiscretization  # Biot coupling operators (poromechanics)
+    biot_rows: tuple[scipy.sparse.csr_matrix, scipy.sparse.csr_matrix]  # pressure force rows
+    flow: FlowOperators  # MPFA/TPFA, fracture TPFA, interface projections (flow)
+    contact_force: scipy.sparse.csr_matrix  # contact traction on the walls (contact)
+    wall_pressure: scipy.sparse.csr_matrix  # p_f on the walls (wall_pressure)
+    body_force_rows: np.ndarray  # the weight in the momentum rows (gravity)
 
 #: Fields written to matrix.vtu / fractures.vtu by :meth:`Model.export`.
 MATRIX_FIELDS = ("displacement", "stress", "pressure", "porosity")
 FRACTURE_FIELDS = ("jump", "traction", "aperture_mech", "aperture_hydr", "contact_state", "fracture_pressure",
-                   "fracture_tangent", "fracture_normal")
+                   "fracture_permeability", "fracture_tangent", "fracture_normal")
 
 
-@dataclass(frozen=True)
-class Parameters:
-    """Physical and numerical parameters that a schedule may change between steps."""
+def scene_laws(scene: Scene) -> LawSet:
+    """The laws the scene names (one per quantity, :data:`~refstate_dfm.constitutive.laws.QUANTITIES`)."""
+    names = {}
+    for q in QUANTITIES.values():
+        table, key = q.scene_key.split(".")
+        names[q.name] = getattr(getattr(scene, table), key)
+    try:
+        return LawSet.from_names(names)
+    except KeyError as err:
+        bad = next(q for q in QUANTITIES.values() if names[q.name] not in _names(q.name))
+        raise SceneError(f"{bad.scene_key}: {err}", key=bad.scene_key) from None
 
-    friction: float
-    dilation_angle: float
-    residual_aperture: float
-    normal_permeability: float
-    reference_aperture: float
-    biot_alpha: float
-    porosity: float
-    t_char: float
-    c: float
-    matrix_source: np.ndarray | None = None  # kg/s per matrix cell
-    fracture_source: np.ndarray | None = None  # kg/s per fracture cell
-    decouple_flow: bool = False  # first-guess step: mechanics sees p, the flow equations hold p
-    held_pressure: dict | None = None  # pressures held when decoupled (default: the reference's)
-    load_factor: float = 1.0  # scales the mechanical boundary data and body force (load ramping)
-    contact_branch: np.ndarray | None = None  # per fracture cell: -1 free, else forced 0/1/2 (cycling guard)
 
-    @classmethod
-    def from_scene(cls, scene: Scene) -> "Parameters":
-        r, f, s = scene.rock, scene.fracture, scene.solver
-        e = r.shear_modulus * (3 * r.lame_lambda + 2 * r.shear_modulus) / (r.lame_lambda + r.shear_modulus)
-        box = scene.domain.box
-        length = max(box[2] - box[0], box[3] - box[1])
-        return cls(friction=f.friction, dilation_angle=f.dilation_angle, residual_aperture=f.residual_aperture,
-                   normal_permeability=f.normal_permeability, reference_aperture=f.reference_aperture,
-                   biot_alpha=r.biot_alpha, porosity=r.porosity, t_char=s.characteristic_traction,
-                   c=default_contact_constant(e, length, s.characteristic_traction, s.contact_constant_scale))
+def _names(quantity: str) -> tuple[str, ...]:
+    from .constitutive.laws import law_names
+
+    return law_names(quantity)
 
 
 @dataclass(eq=False)
 class Model:
-    """Grid, operators and residual of a scene (see :func:`build`)."""
+    """Grid, operators and residual of a scene (see :func:`build`).
+
+    ``effects``: the active effect names; ``couplings``: the active couplings; ``parts``: both,
+    as objects, in the order their hooks run; ``laws``: the :class:`LawSet` the scene names;
+    ``operators``: what the effects discretized (by name); ``config``: the choices effects make
+    for each other at configure time; ``providers``: the shared quantities of an evaluation.
+    """
 
     scene: Scene
     mdg: MixedDimensionalGrid
@@ -85,49 +93,31 @@ class Model:
     params: Parameters
     mesh_report: object | None = None
     timings: dict[str, float] = field(default_factory=dict)
-    operators: dict[str, object] = field(default_factory=dict)
+    operators: ModelOperators = field(default_factory=dict)  # type: ignore[assignment]
 
     def __post_init__(self) -> None:
         t0 = time.perf_counter()
         sc, mdg = self.scene, self.mdg
-        g = mdg.matrix
         self.has_fractures = mdg.fracture.num_cells > 0
-        self.mech = "mechanics" in self.effects
-        self.flow = "flow" in self.effects
-        self.contact = "contact" in self.effects
-        needed = fx.operators_needed(self.effects)
-        self.rock = rock_fields(sc.rock, g.cell_centers)  # per-cell moduli and permeability
-        self.fluid = fluid_model(sc)
-        self.gravity = np.array([0.0, -sc.loads.gravity]) if "gravity" in self.effects else np.zeros(2)
-        self.mech_loads: MechanicsLoads | None = None
-        if self.mech:
-            self.mech_loads = mechanics_loads(sc, mdg)
-            stiff = isotropic_stiffness(self.rock.shear_modulus, self.rock.lame_lambda, g.num_cells)
-            if "biot" in needed:
-                self.operators["biot"] = biot(g, stiff, sc.rock.biot_alpha, self.mech_loads.bc)
-                disc = self.operators["biot"].mechanics
-            else:
-                disc = mpsa(g, stiff, self.mech_loads.bc)
-            if self.has_fractures and not self.contact:
-                reject_floating_blocks(mdg)  # traction-free fractures cannot hold a cut-out block
-            self.operators["mechanics"] = build_mechanics_operators(mdg, stiff, self.mech_loads.bc, disc=disc)
-            self.balance = build_linear_balance(self.operators["mechanics"],
-                                                self.operators["biot"].grad_p if "biot" in needed else None)
-        if self.flow:
-            self.flow_bc = flow_bc(sc, mdg)
-            self.operators["flow"] = build_flow_operators(
-                mdg, self.rock.permeability, self.flow_bc,
-                method=sc.solver.discretization, gravity=self.gravity, fracture_dirichlet="matching",
-                fracture_bc_values=None)
-            fops = self.operators["flow"]
-            nodes = fops.fracture.dirichlet_nodes
-            self.fracture_bc = hydrostatic(sc, mdg.fracture.nodes[nodes]) if nodes.size else np.zeros(0)
-        num_rigid = self.operators["mechanics"].num_rigid if self.mech else 0
-        self.unknowns, self.equations = fx.layout(self.effects, mdg, num_rigid)
-        nfc = mdg.fracture.num_cells
-        self._t_sel, self._n_sel = _selector(nfc, 0), _selector(nfc, 1)
-        self.minv = (biot_modulus_inverse(sc.rock.biot_alpha, sc.rock.porosity, self.rock.drained_bulk_modulus)
-                     if self.mech else 0.0)
+        self.couplings = fx.active_couplings(self.effects, self.has_fractures)
+        reg, cpl = fx.registry(), fx.couplings()
+        self.parts: list[fx.Effect] = [reg[n] for n in self.effects] + [cpl[n] for n in self.couplings]
+        self.laws = scene_laws(sc)
+        self.rock = rock_fields(sc.rock, mdg.matrix.cell_centers)  # per-cell moduli and permeability
+        self.config: dict[str, Any] = {}
+        self.providers = fx.Providers()
+        self._contributions: dict[str, list[tuple[str, Callable]]] = {}
+        self.mech_loads = None
+        self.fluid = None
+        self.flow_bc = None
+        for part in self.parts:
+            part.configure(self)
+        for part in self.parts:
+            part.setup(self)
+        counts: dict[str, int] = {}
+        for part in self.parts:
+            counts.update(part.counts(self))
+        self.unknowns, self.equations = fx.layout(self.parts, mdg, counts)
         # "auto": pypardiso where installed (large systems), else SuperLU; "direct": SuperLU
         # (SuperLU equilibrates each Newton Jacobian: the row scaling of solve_step is fixed at the
         # start point while the contact rows change branch)
@@ -135,135 +125,109 @@ class Model:
                                    equilibrate=True)
         self.timings["discretize"] = time.perf_counter() - t0
 
+    # ------------------------------------------------------------------ what is active
+    @property
+    def mech(self) -> bool:
+        return "mechanics" in self.effects
+
+    @property
+    def flow(self) -> bool:
+        return "flow" in self.effects
+
+    @property
+    def contact(self) -> bool:
+        return "contact" in self.effects
+
+    def option(self, key: str):
+        """A scene value by dotted key (e.g. ``"solver.tangential_form"``) for the effects."""
+        table, name = key.split(".")
+        return getattr(self.scene.table(table), name)
+
+    def part(self, name: str) -> fx.Effect:
+        """The active effect or coupling ``name`` (KeyError if it is not active)."""
+        for p in self.parts:
+            if p.name == name:
+                return p
+        raise KeyError(f"effect {name!r} is not active (active: {[p.name for p in self.parts]})")
+
+    @property
+    def minv(self) -> np.ndarray | float:
+        """1/M of the porosity law per cell (0 without the poromechanics coupling)."""
+        return self.config.get("biot_modulus_inv", 0.0)
+
+    def contribute(self, name: str, fn: Callable, owner: str) -> None:
+        """Register a part of a sum several effects add to (e.g. the cell stress of (3a))."""
+        self._contributions.setdefault(name, []).append((owner, fn))
+
+    def total(self, name: str, *args, only: str | None = None):
+        """The sum of the contributions to ``name`` (or only the one of effect ``only``)."""
+        parts = [fn for owner, fn in self._contributions.get(name, []) if only is None or owner == only]
+        if not parts:
+            raise KeyError(f"nothing contributes to {name!r}" + (f" from {only!r}" if only else ""))
+        out = parts[0](self, *args)
+        for fn in parts[1:]:
+            out = out + fn(self, *args)
+        return out
+
     # ------------------------------------------------------------------ references
     def zero_reference(self) -> ReferenceState:
         """The stress-free reference X0 = 0 with the scene's boundary data."""
         return ReferenceState(values={n: np.zeros(s) for n, s in zip(self.unknowns.names, self.unknowns.sizes)},
                               bc_mechanics=None if self.mech_loads is None else self.mech_loads.values.copy(),
-                              bc_flow=None if not self.flow else self.flow_bc.values.copy())
+                              bc_flow=None if self.flow_bc is None else self.flow_bc.values.copy())
 
     def hydrostatic_state(self) -> dict[str, np.ndarray]:
-        """Hydrostatic pressures in the matrix and fractures (for first guesses)."""
-        out = {}
-        if self.flow:
-            out["p"] = hydrostatic(self.scene, self.mdg.matrix.cell_centers)
-            if self.has_fractures:
-                out["p_f"] = hydrostatic(self.scene, self.mdg.fracture.cell_centers)
+        """Hydrostatic pressures in the matrix and fractures (for first guesses); {} without flow."""
+        return self.part("flow").hydrostatic_state(self) if self.flow else {}
+
+    def reference_guess(self) -> dict[str, np.ndarray]:
+        """The improved first guess of X0 (paper Remark 5): what the active effects propose for
+        their unknowns (the flow: hydrostatic pressures)."""
+        out: dict[str, np.ndarray] = {}
+        for part in self.parts:
+            out.update(part.reference_guess(self))
         return out
 
+    def reference_porosity(self, ref: ReferenceState, p: Parameters | None = None) -> np.ndarray | float:
+        """phi0 by the law ``rock.reference_porosity`` names: ``"given"`` (the in-situ value
+        ``rock.porosity``) or ``"stress"``, eq. (3d) phi_ref + alpha^2/K_dr tr(sigma0) + p0/M with
+        sigma0, p0 of the reference state (as ``"given"`` without mechanics)."""
+        p = self.params if p is None else p
+        law = self.laws.reference_porosity
+        if law.accepts is not None and "sigma0" not in law.accepts:
+            return law(p.porosity)  # e.g. "given": no reference stress needed
+        X0 = self.state_values(ref)
+        if "cell_stress" in self._contributions:
+            sigma0 = self.total("cell_stress", X0, True).reshape(-1, 3)
+        else:  # no mechanics: no stress, and 1/M = 0 (rigid rock)
+            sigma0 = np.zeros((self.mdg.matrix.num_cells, 3))
+        return law(p.porosity, alpha=self.scene.rock.biot_alpha, bulk_modulus=self.rock.drained_bulk_modulus,
+                   sigma0=sigma0, p0=X0["p"] if self.flow else 0.0, biot_modulus_inv=self.minv)
+
     # ------------------------------------------------------------------ residual
-    def residual(self, dx: np.ndarray, dx_prev: np.ndarray, ref: ReferenceState, dt: float,
-                 params: Parameters | None = None, jacobian: bool = True) -> dict[str, AdArray]:
-        """G(dX; dX_prev, X0) as named AdArray blocks (derivatives with respect to dX; none
-        when ``jacobian`` is False, which is all a line-search trial point needs)."""
+    def evaluation(self, dx: np.ndarray, dx_prev: np.ndarray, ref: ReferenceState, dt: float,
+                   params: Parameters | None = None, jacobian: bool = True) -> fx.Evaluation:
+        """The state of one residual evaluation (increments, totals, reference, parameters)."""
         p = self.params if params is None else params
         U = self.unknowns
         v = U.ad_variables(dx) if jacobian else {k: AdArray(a) for k, a in U.split(dx).items()}
         prev = U.split(dx_prev)
         X = {k: v[k] + ref.get(k, s) for k, s in zip(U.names, U.sizes)}
         Xp = {k: prev[k] + ref.get(k, s) for k, s in zip(U.names, U.sizes)}
-        eqs: dict[str, AdArray] = {}
-        if self.mech:
-            ops = self.operators["mechanics"]
-            # the rigid-mode multipliers are part of the state (the reaction to the discrete torque
-            # imbalance of MPSA-W's weak symmetry); the constraints act on the increments
-            xs = {k: X[k] for k in ("u", "u_m", "p", "lambda", "rigid") if k in X}
-            if self.flow and self.has_fractures:
-                xs["p_f"] = X["p_f"]
-            bcv, bf = self.mech_loads.values, self.mech_loads.body_force
-            if p.load_factor != 1.0:  # load ramping (initializer): boundary data and body force scaled
-                bcv, bf = bcv * p.load_factor, None if bf is None else bf * p.load_factor
-            mom, fb = self.balance.evaluate(xs, bcv, bf, p.t_char)
-            eqs["momentum"] = mom
-            if self.has_fractures:
-                eqs["force_balance"] = fb
-            if self.contact:
-                cp = self.contact_parameters(p)
-                eqs["contact_normal"], eqs["contact_tangential"] = contact_equations(
-                    ops, cp, X["lambda"], v["u_m"], prev["u_m"], self._t_sel, self._n_sel, p.contact_branch)
-            if "rigid" in v:
-                eqs["rigid"] = rigid_constraints(ops, v["u"])
-        if self.flow:
-            fops = self.operators["flow"]
-            fl = self.fluid
-            vm = X["v_m"] if "v_m" in X else AdArray(np.zeros(0))
-            pf_ = X["p_f"] if "p_f" in X else AdArray(np.zeros(0))
-            held = p.held_pressure or {}
-            if p.decouple_flow:  # first guess (paper Remark 5): the pressures are held (p = p0 by default)
-                eqs["matrix_mass"] = (X["p"] - held["p"]) if "p" in held else v["p"] + 0.0
-            else:
-                phi, phi_prev = self._porosity(v, prev, ref, p)
-                eqs["matrix_mass"] = matrix_mass(fops, fl, X["p"], Xp["p"], vm, pf_, phi, phi_prev, dt,
-                                                 bc_values=self.flow_bc.values, source=p.matrix_source)
-            if self.has_fractures:
-                a, a_prev = self._aperture_hydr(v, prev, p)
-                if p.decouple_flow:
-                    eqs["fracture_mass"] = (X["p_f"] - held["p_f"]) if "p_f" in held else v["p_f"] + 0.0
-                else:
-                    eqs["fracture_mass"] = fracture_mass(fops, fl, X["p_f"], Xp["p_f"], a, a_prev, vm, X["p"], dt,
-                                                         fracture_bc_values=self.fracture_bc,
-                                                         source=p.fracture_source)
-                eqs["interface_flux"] = interface_flux(fops, fl, vm, X["p"], X["p_f"], a, p.normal_permeability,
-                                                       bc_values=self.flow_bc.values)
-        return eqs
+        return fx.Evaluation(self, v, prev, X, Xp, ref, dt, p, jacobian)
 
-    def contact_parameters(self, p: Parameters | None = None) -> ContactParameters:
-        p = self.params if p is None else p
-        return ContactParameters(friction=p.friction, dilation_angle=p.dilation_angle,
-                                 reference_aperture=p.reference_aperture, t_char=p.t_char, c=p.c,
-                                 contact=self.contact, friction_on="friction" in self.effects,
-                                 dilation="dilation" in self.effects,
-                                 tangential_form=self.scene.solver.tangential_form)
-
-    def _jump_n(self, du_m) -> AdArray | np.ndarray:
-        return self._n_sel @ (self.operators["mechanics"].jump @ du_m)
-
-    def _aperture_hydr(self, v, prev, p: Parameters):
-        """a_hydr = a_res + max(a_mech,0 + [u - u0]_n, 0) (eqs. (2a), (2c)); constant without mechanics."""
-        nfc = self.mdg.fracture.num_cells
-        if self.mech:
-            a = af.maximum(self._jump_n(v["u_m"]) + p.reference_aperture, 0.0) + p.residual_aperture
-            a_prev = np.maximum(self._jump_n(prev["u_m"]) + p.reference_aperture, 0.0) + p.residual_aperture
-            return a, a_prev
-        a = np.full(nfc, p.reference_aperture + p.residual_aperture)
-        return a, a
-
-    def reference_porosity(self, ref: ReferenceState, p: Parameters | None = None) -> np.ndarray | float:
-        """phi0: the given in-situ porosity, or (``rock.reference_porosity = "stress"``) eq. (3d)
-        phi_ref + alpha^2/K_dr tr(sigma0) + p0/M with sigma0, p0 of the reference state."""
-        p = self.params if p is None else p
-        if self.scene.rock.reference_porosity == "given" or not self.mech:
-            return p.porosity
-        ops = self.operators["mechanics"]
-        X0 = self.state_values(ref)
-        bc = self.mech_loads.values + ops.mortar_to_faces @ X0.get("u_m", np.zeros(ops.mortar_to_faces.shape[1]))
-        sigma0 = ops.disc.stress_cell @ X0["u"] + ops.disc.stress_cell_bound @ bc
-        if self.flow:
-            sigma0 = sigma0 + self.operators["biot"].stress_cell_pressure @ X0["p"]
-        sc = self.scene.rock
-        return reference_porosity(p.porosity, sc.biot_alpha, self.rock.drained_bulk_modulus,
-                                  sigma0.reshape(-1, 3), X0["p"] if self.flow else 0.0, self.minv)
-
-    def _porosity(self, v, prev, ref: ReferenceState, p: Parameters):
-        """phi = phi0 + [alpha div_h(u - u0) + K_cons (p - p0)]/|K| + (p - p0)/M (eq. (3c))."""
-        g = self.mdg.matrix
-        vol = g.cell_volumes
-        phi0 = self.reference_porosity(ref, p)
-        if not self.mech:
-            return v["p"] * self.minv + phi0, prev["p"] * self.minv + phi0
-        b = self.operators["biot"]
-        ops = self.operators["mechanics"]
-        alpha = b.alpha
-
-        def phi(du, du_m, dp):
-            inside = b.div_u @ du
-            if self.has_fractures:
-                inside = inside + b.bound_div_u @ (ops.mortar_to_faces @ du_m)
-            return (inside * alpha + b.stabilization @ dp) * (1.0 / vol) + dp * self.minv + phi0
-
-        dum = v["u_m"] if "u_m" in v else np.zeros(0)
-        dum_p = prev["u_m"] if "u_m" in prev else np.zeros(0)
-        return phi(v["u"], dum, v["p"]), phi(prev["u"], dum_p, prev["p"])
+    def residual(self, dx: np.ndarray, dx_prev: np.ndarray, ref: ReferenceState, dt: float,
+                 params: Parameters | None = None, jacobian: bool = True) -> dict[str, AdArray]:
+        """G(dX; dX_prev, X0) as named AdArray blocks: the sum of the active effects' terms
+        (derivatives with respect to dX; none when ``jacobian`` is False, which is all a
+        line-search trial point needs)."""
+        ev = self.evaluation(dx, dx_prev, ref, dt, params, jacobian)
+        for part in self.parts:
+            part.residual(ev)
+        missing = [n for n in self.equations.names if n not in ev.eqs]
+        if missing:
+            raise RuntimeError(f"no effect added a term to the equations {missing}")
+        return ev.eqs
 
     # ------------------------------------------------------------------ assembly and solve
     def assemble(self, dx, dx_prev, ref, dt, params=None) -> tuple[np.ndarray, sps.csr_matrix]:
@@ -277,20 +241,17 @@ class Model:
         return 1.0 / np.where(a > 0, a, 1.0)
 
     def increment_scale(self) -> np.ndarray:
-        """Nondimensional increments: displacements by c (1/u_char), pressures by 1/t_char,
-        interface fluxes by their value for a t_char pressure drop over a_res/2, lambda by 1."""
+        """Nondimensional increments (each effect scales its own unknowns: displacements by c,
+        pressures by 1/t_char, interface fluxes by their value for a t_char pressure drop over
+        a_res/2, tractions by 1)."""
         s = self.unknowns.zeros()
-        p = self.params
-        itf = self.mdg.interface
-        for k in s:
-            if k in ("u", "u_m"):
-                s[k][:] = p.c
-            elif k in ("p", "p_f"):
-                s[k][:] = 1.0 / p.t_char
-            elif k == "v_m":
-                s[k][:] = 1.0 / (itf.cell_volumes * p.normal_permeability * 2.0 / p.residual_aperture * p.t_char)
-            else:
-                s[k][:] = 1.0
+        for part in self.parts:
+            for k, val in part.scales(self).items():
+                if k in s:
+                    s[k][:] = val
+        for v in s.values():
+            if not np.all(v):  # an unknown no effect scales keeps scale 1
+                v[v == 0.0] = 1.0
         return self.unknowns.join(s)
 
     def newton_options(self) -> NewtonOptions:
@@ -313,34 +274,29 @@ class Model:
         _, jac0 = self.assemble(dx, dx_prev, ref, dt, params)
         return d, self.row_scale((jac0 @ sps.diags(1.0 / d)).tocsr())
 
-    def pressure_step_limit(self, ref: ReferenceState, d: np.ndarray) -> "object | None":
-        """Line-search constraint (scaled unknowns y = D dx): the largest step in (0, 1] keeping
-        every pressure where the density law exp(c_f (p - p_ref)) is valid, |c_f (p - p_ref)| <= 10
-        (22 GPa for water), and changing it by at most 1/c_f per iteration; None without flow."""
-        if not self.flow or self.fluid.compressibility == 0.0:
-            return None
-        cf, pref = self.fluid.compressibility, self.fluid.pressure_ref
-        idx = np.concatenate([np.arange(self.unknowns.slice(k).start, self.unknowns.slice(k).stop)
-                              for k in ("p", "p_f") if k in self.unknowns.names])
-        p0 = np.concatenate([ref.get(k, self.unknowns.slice(k).stop - self.unknowns.slice(k).start)
-                             for k in ("p", "p_f") if k in self.unknowns.names])
-        lim = 10.0 / cf
+    def at_rest_residual(self, ref: ReferenceState, params: Parameters | None = None,
+                         dx: np.ndarray | None = None) -> tuple[float, float, str]:
+        """How far a state is from an equilibrium of G: (|R G(dX; dX, X0)|_rms, Newton's residual
+        tolerance there, where the largest entry is) at dX = ``dx`` (default 0: the state X0), in
+        the scaled equations and the norm Newton uses. The rows are equilibrated with the
+        *steady* Jacobian (dt = inf): the accumulation terms vanish at rest anyway, and a scaling
+        by a small pseudo time step shrinks the flux residual of a state far from equilibrium
+        (measured: 1.5e-9 at dt = 1e-4 s for a pressure 44 MPa off hydrostatic, 18.8 steady).
+        The RMS norm, not the max norm: on round-off-limited states (a 1e8 stiffness contrast)
+        single rows sit at 1.4e3 eps |y| while Newton, in its RMS norm, cannot improve them."""
+        z = np.zeros(self.unknowns.total) if dx is None else np.asarray(dx, dtype=float)
+        d, rs = self.newton_scaling(z, z, ref, np.inf, params)
+        eqs = self.residual(z, z, ref, np.inf, params, jacobian=False)
+        r = rs * np.concatenate([eqs[n].val for n in self.equations.names]) if z.size else z
+        offset = d * self.unknowns.join({k: ref.get(k, n) for k, n in zip(self.unknowns.names, self.unknowns.sizes)})
+        tol = residual_tolerance(self.newton_options(), d * z, offset)
+        worst = int(np.argmax(np.abs(r))) if r.size else 0
+        where = self.equations.describe(np.array([worst])) if r.size else ""
+        return (float(np.sqrt(np.mean(r**2))) if r.size else 0.0), tol, where
 
-        def limit(y: np.ndarray, dy: np.ndarray) -> float:
-            p = p0 + y[idx] / d[idx]
-            dp = dy[idx] / d[idx]
-            step = 1.0
-            big = np.abs(dp) > 1.0 / cf
-            if np.any(big):
-                step = min(step, float(np.min(1.0 / (cf * np.abs(dp[big])))))
-            end = p + step * dp - pref
-            out = np.abs(end) > lim
-            if np.any(out):  # largest s with |p - p_ref + s dp| <= lim where the iterate is inside
-                room = np.where(dp[out] > 0, lim - (p[out] - pref), -lim - (p[out] - pref)) / dp[out]
-                step = min(step, float(np.min(np.clip(room, 0.0, 1.0))))
-            return step
-
-        return limit
+    def pressure_step_limit(self, ref: ReferenceState, d: np.ndarray) -> object | None:
+        """The flow's line-search constraint on the pressures (``Flow.step_limit``); None without flow."""
+        return self.part("flow").step_limit(self, ref, d) if self.flow else None
 
     def solve_step(self, ref: ReferenceState, dt: float, dx_prev: np.ndarray | None = None,
                    dx_guess: np.ndarray | None = None, params: Parameters | None = None,
@@ -377,28 +333,20 @@ class Model:
         return res
 
     def initial_guess(self, dx_prev: np.ndarray, ref: ReferenceState) -> np.ndarray:
-        """dX_prev; from a stress-free start (every contact traction zero) the fractures start
-        closed at -t_char (see ``ContactMechanics.solve_step``)."""
-        guess = dx_prev.copy()
-        if "lambda" in self.unknowns.names:
-            sl, sm = self.unknowns.slice("lambda"), self.unknowns.slice("u_m")
-            lam = ref.get("lambda", sl.stop - sl.start) + dx_prev[sl]
-            u_m = ref.get("u_m", sm.stop - sm.start) + dx_prev[sm]
-            if not np.any(lam) and not np.any(u_m):  # stress-free start only
-                g = guess[sl].reshape(-1, 2)
-                g[:, 1] -= 1.0
-                guess[sl] = g.ravel()
-        return guess
+        """dX_prev, adjusted by the effects (``Effect.first_guess``; e.g. closed fractures from a
+        stress-free start, ``equations/contact.py``)."""
+        guess = self.unknowns.split(dx_prev.copy())
+        prev = self.unknowns.split(dx_prev)
+        for part in self.parts:
+            part.first_guess(self, guess, ref, prev)
+        return self.unknowns.join(guess)
 
     def contact_states(self, dx, dx_prev, ref: ReferenceState, params: Parameters | None = None) -> np.ndarray | None:
+        """0 open / 1 stick / 2 slip per fracture cell (None without contact)."""
         if not self.contact:
             return None
         p = self.params if params is None else params
-        U = self.unknowns
-        d, dp = U.split(dx), U.split(dx_prev)
-        lam = (d["lambda"] + ref.get("lambda", d["lambda"].size)).reshape(-1, 2)
-        slip = (self.operators["mechanics"].jump @ (d["u_m"] - dp["u_m"])).reshape(-1, 2)[:, 0]
-        return contact_state(lam[:, 1], lam[:, 0], slip * p.c, np.full(lam.shape[0], p.friction))
+        return self.part("contact").states(self, self.unknowns.split(dx), self.unknowns.split(dx_prev), ref, p)
 
     def _describe_rows(self, idx) -> str:
         return self._blocks_note(self.equations.describe(idx))
@@ -419,50 +367,29 @@ class Model:
         d = self.unknowns.split(np.zeros(self.unknowns.total) if dx is None else dx)
         return {k: d[k] + ref.get(k, d[k].size) for k in d}
 
-    def fields(self, ref: ReferenceState, dx: np.ndarray | None = None) -> dict[str, np.ndarray]:
-        """Named fields of the state X0 + dX (DESIGN §7); absent when the scene does not compute them.
+    def fields(self, ref: ReferenceState | RunState, dx: np.ndarray | None = None) -> dict[str, np.ndarray]:
+        """Named fields of the state X0 + dX (DESIGN §7), as the laws return them; absent when the
+        scene does not compute them. ``ref`` is any state the library returns: a reference
+        (initializer, naive) with optional increments ``dx``, or a forward run's ``RunState``.
 
         For a naive reference (laws expanded around the stress-free state) the apertures and
         porosity are those of the naive model, i.e. relative to X = 0.
         """
+        if isinstance(ref, RunState):
+            if ref.reference is None:
+                raise ValueError("this RunState carries no reference; pass (run.reference, state.dx)")
+            ref, dx = ref.reference, ref.dx if dx is None else ref.dx + dx
         ref, dx = self._law_reference(ref, dx)
-        X = self.state_values(ref, dx)
-        du = self.unknowns.split(np.zeros(self.unknowns.total) if dx is None else dx)
+        d = np.zeros(self.unknowns.total) if dx is None else dx
+        ev = self.evaluation(d, d, ref, self.scene.initialization.pseudo_time_step, jacobian=False)
         g, fr = self.mdg.matrix, self.mdg.fracture
         out: dict[str, np.ndarray] = {"cell_centers": g.cell_centers.copy()}
-        p = self.params
-        if self.mech:
-            ops = self.operators["mechanics"]
-            u_m = X.get("u_m", np.zeros(2 * self.mdg.interface.num_cells))
-            bc = self.mech_loads.values + ops.mortar_to_faces @ u_m
-            sig = ops.disc.stress_cell @ X["u"] + ops.disc.stress_cell_bound @ bc
-            if self.flow:
-                sig = sig + self.operators["biot"].stress_cell_pressure @ X["p"]
-            out["displacement"] = X["u"].reshape(-1, 2)
-            out["stress"] = sig.reshape(-1, 3)
-        if self.flow:
-            out["pressure"] = X["p"].copy()
-            out["porosity"] = np.asarray(self._porosity(du, du, ref, p)[0])
         if self.has_fractures:
             out["fracture_cell_centers"] = fr.cell_centers.copy()
             out["fracture_tangent"] = fr.tangents.copy()
             out["fracture_normal"] = fr.normals.copy()
-            if self.flow:
-                out["fracture_pressure"] = X["p_f"].copy()
-            if self.mech:
-                ops = self.operators["mechanics"]
-                out["jump"] = (ops.jump @ X["u_m"]).reshape(-1, 2)
-                rel = self._jump_n(du["u_m"])
-                a_mech = np.maximum(rel + p.reference_aperture, 0.0)
-            else:
-                a_mech = np.full(fr.num_cells, p.reference_aperture)
-            out["aperture_mech"] = a_mech
-            out["aperture_hydr"] = a_mech + p.residual_aperture
-            if self.contact:
-                out["traction"] = X["lambda"].reshape(-1, 2) * p.t_char
-                out["contact_state"] = self.contact_states(
-                    np.zeros(self.unknowns.total) if dx is None else dx,
-                    np.zeros(self.unknowns.total), ref)
+        for part in self.parts:
+            part.fields(self, ev, out)
         return out
 
     def _law_reference(self, ref: ReferenceState, dx: np.ndarray | None):
@@ -485,7 +412,7 @@ class Model:
         return out
 
     def run(self, reference: ReferenceState, *, end_time: float | None = None, time_step: float | None = None,
-            injection: dict | None = None, on_step=None) -> "RunResult":
+            injection: dict | None = None, on_step=None) -> RunResult:
         """Forward implicit-Euler run from ``reference`` over ``[simulation]`` (or the arguments)."""
         from .solvers.timestepping import TimeSchedule, run_implicit_euler
 
@@ -498,7 +425,9 @@ class Model:
         params = self.params
         target = None
         if injection:
-            params, target = self._with_injection(injection)
+            if not self.flow:
+                raise SceneError("simulation.injection needs effects.flow = true", key="simulation.injection")
+            params, target = self.part("flow").injection(self, self.params, injection)
         base, dx0 = self._law_reference(reference, None)
         dx0 = np.zeros(self.unknowns.total) if dx0 is None else dx0
         states: list[RunState] = []
@@ -508,7 +437,7 @@ class Model:
 
         def record(rec, x):
             states.append(RunState(time=rec.time, dx=x.copy(), newton_iterations=rec.newton_iterations,
-                                   cuts=rec.cuts))
+                                   cuts=rec.cuts, reference=base))
             if on_step is not None:
                 on_step(rec)
 
@@ -517,34 +446,10 @@ class Model:
         self.timings["run"] = time.perf_counter() - t0
         return RunResult(reference=base, states=states, history=records, injection=target)
 
-    def _with_injection(self, injection: dict):
-        """Parameters with a point source (kg/s) in the nearest fracture cell (or matrix cell)."""
-        rate = float(injection.get("rate", 1e-3))
-        fr, g = self.mdg.fracture, self.mdg.matrix
-        cell = injection.get("fracture_cell")
-        point = injection.get("point")
-        if self.has_fractures and (cell is not None or point is not None):
-            if cell is None:
-                cell = int(np.argmin(np.linalg.norm(fr.cell_centers - np.asarray(point), axis=1)))
-            if not 0 <= int(cell) < fr.num_cells:
-                raise ValueError(f"simulation.injection.fracture_cell = {cell} is not a fracture cell "
-                                 f"(0..{fr.num_cells - 1})")
-            src = np.zeros(fr.num_cells)
-            src[int(cell)] = rate
-            return replace(self.params, fracture_source=src), ("fracture", int(cell))
-        c = int(np.argmin(np.linalg.norm(g.cell_centers - np.asarray(point if point is not None else g.cell_centers[0]), axis=1)))
-        src = np.zeros(g.num_cells)
-        src[c] = rate
-        return replace(self.params, matrix_source=src), ("matrix", c)
-
     def darcy_flux(self, ref: ReferenceState, dx: np.ndarray | None = None) -> np.ndarray:
         """Matrix Darcy flux per face of the state X0 + dX, without the mobility 1/mu:
         ``-K (grad p - rho g) . n |f|`` per unit depth; divide by mu for m^2/s."""
-        X = self.state_values(ref, dx)
-        vm = X.get("v_m", np.zeros(0))
-        q = matrix_darcy_flux(self.operators["flow"], self.fluid, AdArray(X["p"]), AdArray(vm),
-                              bc_values=self.flow_bc.values)
-        return q.val if isinstance(q, AdArray) else q
+        return self.part("flow").darcy_flux(self, self.state_values(ref, dx))
 
     def export(self, ref: ReferenceState, out_dir, dx: np.ndarray | None = None) -> list[Path]:
         """VTU files of the state (matrix and fracture fields) via meshio."""
@@ -561,10 +466,13 @@ class Model:
 
 @dataclass(frozen=True, eq=False)
 class RunState:
+    """One time step of a forward run: the increments ``dx`` over the run's ``reference``."""
+
     time: float
     dx: np.ndarray  # increments over the run's reference
     newton_iterations: int
     cuts: int
+    reference: ReferenceState | None = None
 
 
 @dataclass(eq=False)
@@ -590,12 +498,9 @@ def build(scene: Scene, *, quiet: bool = True, mdg: MixedDimensionalGrid | None 
     if mdg is None:
         mdg, report = build_grid(scene, quiet=quiet)
     t_mesh = time.perf_counter() - t0
-    e = scene.effects
-    switches = {n: bool(getattr(e, n)) for n in fx.EFFECTS}
     try:
-        effects = fx.resolve(switches, mdg.fracture.num_cells > 0)
+        effects = fx.resolve(scene.effects.switches(), mdg.fracture.num_cells > 0)
     except fx.EffectError as err:
-        from .scene import SceneError
         raise SceneError(str(err), key="effects") from err
     model = Model(scene=scene, mdg=mdg, effects=effects, params=Parameters.from_scene(scene), mesh_report=report)
     model.timings["mesh"] = t_mesh

@@ -26,6 +26,8 @@ from typing import Any
 
 import numpy as np
 
+from .errors import InputError
+
 __all__ = [
     "SceneError",
     "Scene",
@@ -58,7 +60,7 @@ __all__ = [
 SIDES = ("left", "right", "bottom", "top")
 
 
-class SceneError(ValueError):
+class SceneError(InputError):
     """Invalid scene input. ``key`` is the dotted scene key the message is about (if any)."""
 
     def __init__(self, message: str, key: str | None = None) -> None:
@@ -145,6 +147,23 @@ def _choice(*options: str) -> Parser:
         if value not in options:
             raise _fail(key, f"unknown value {value!r}; expected one of {_quoted(options)}"
                         + _suggest(value, options))
+        return value
+
+    return parse
+
+
+def _law(quantity: str) -> Parser:
+    """The name of a registered law of ``quantity`` (:mod:`refstate_dfm.constitutive.laws`)."""
+
+    def parse(value: Any, key: str) -> str:
+        from .constitutive import law_names  # the registry (constitutive imports nothing of scene)
+
+        names = law_names(quantity)
+        if not isinstance(value, str):
+            raise _fail(key, f"expected a law name, one of {_quoted(names)}, got {_describe(value)}")
+        if value not in names:
+            raise _fail(key, f"unknown law {value!r} for {quantity}; registered: {_quoted(names)}"
+                        + _suggest(value, names))
         return value
 
     return parse
@@ -238,7 +257,12 @@ class Mesh:
 
 @dataclass(frozen=True)
 class Effects:
-    """Which physics the scene needs (DESIGN §5). Biot coupling = mechanics and flow."""
+    """Which physics the scene needs (DESIGN §5). Biot coupling = mechanics and flow.
+
+    The built-in effects are fields; effects registered from Python
+    (:func:`refstate_dfm.equations.effects.register_effect`) are switched in ``extra``
+    (``(name, on)`` pairs). The dependency rules and defaults are the effects' own
+    (``equations/effects.py``)."""
 
     mechanics: bool = _spec(True, _boolean)
     flow: bool = _spec(True, _boolean)
@@ -247,6 +271,16 @@ class Effects:
     dilation: bool = _spec(True, _boolean)
     gravity: bool = _spec(True, _boolean)
     fluid_compressibility: bool = _spec(True, _boolean)
+    extra: tuple[tuple[str, bool], ...] = ()
+
+    def switches(self) -> dict[str, bool]:
+        """Every effect's switch by name (built-in and registered)."""
+        out = {f.name: bool(getattr(self, f.name)) for f in fields(self) if f.name != "extra"}
+        out.update(dict(self.extra))
+        return out
+
+    def __getitem__(self, name: str) -> bool:
+        return self.switches()[name]
 
 
 @dataclass(frozen=True)
@@ -261,7 +295,9 @@ class Rock:
     density: float = _spec(2653.0, _number(gt=0), "kg/m^3")
     #: phi0: "given" (= porosity, the in-situ value) or "stress" (from the stress-free
     #: value ``porosity`` and the reference state: phi_ref + alpha^2/K_dr tr(sigma0) + p0/M, eq. (3d))
-    reference_porosity: str = _spec("given", _choice("given", "stress"))
+    reference_porosity: str = _spec("given", _law("matrix.reference_porosity"))
+    stress_law: str = _spec("linear_elastic", _law("matrix.stress"))  # (3a)
+    porosity_law: str = _spec("biot", _law("matrix.porosity"))  # (3c)
     #: heterogeneity: boxes with their own moduli/permeability (``[[rock.zones]]``, later ones win)
     zones: tuple[RockZone, ...] = ()
 
@@ -295,6 +331,14 @@ class Fracture:
     residual_aperture: float = _spec(1e-4, _number(gt=0), "m")
     normal_permeability: float = _spec(4.29e-18, _number(gt=0), "m^2")
     reference_aperture: float = _spec(0.0, _number(ge=0), "m")
+    #: laws by name (``rd.laws()``): (2a), (2b) "hard" | "barton_bandis", (2c), (2d) "cubic" | "constant"
+    aperture_law: str = _spec("linear", _law("fracture.aperture_mech"))
+    normal_law: str = _spec("hard", _law("fracture.gap"))
+    hydraulic_aperture_law: str = _spec("residual", _law("fracture.aperture_hydr"))
+    permeability_law: str = _spec("cubic", _law("fracture.permeability"))
+    permeability: float = _spec(1e-10, _number(gt=0), "m^2")  # the "constant" law's value
+    normal_stiffness: float = _spec(1e11, _number(gt=0), "Pa/m")  # Barton-Bandis k_n0
+    max_closure: float = _spec(5e-4, _number(gt=0), "m")  # Barton-Bandis a_max
 
 
 @dataclass(frozen=True)
@@ -304,6 +348,8 @@ class Fluid:
     density: float = _spec(1000.0, _number(gt=0), "kg/m^3")
     viscosity: float = _spec(1e-3, _number(gt=0), "Pa s")
     compressibility: float = _spec(4e-10, _number(ge=0), "1/Pa")
+    density_law: str = _spec("exponential", _law("fluid.density"))  # (3e)
+    mobility_law: str = _spec("constant_viscosity", _law("fluid.mobility"))
 
 
 @dataclass(frozen=True)
@@ -475,6 +521,8 @@ class Scene:
     initialization: Initialization = Initialization()
     solver: Solver = Solver()
     simulation: Simulation | None = None
+    #: tables of registered effects (``Effect.table`` dataclasses), by effect name
+    extensions: dict[str, Any] = field(default_factory=dict)
     path: Path | None = field(default=None, compare=False)
     # The raw (unvalidated) tables and base directory the scene was built from, kept so that
     # overrides of defaults (e.g. ``boundary.flow``) propagate exactly as in a file.
@@ -493,7 +541,15 @@ class Scene:
             if obj is None:
                 continue
             out[name] = _table_to_dict(name, obj)
+        for name, obj in self.extensions.items():
+            out[name] = _table_to_dict(name, obj)
         return out
+
+    def table(self, name: str) -> Any:
+        """A table by name: built-in (``scene.table("rock")``) or of a registered effect."""
+        if name in TABLES:
+            return getattr(self, name)
+        return self.extensions[name]
 
     def replace(self, **overrides: Any) -> Scene:
         """A new scene with dotted-key overrides, e.g. ``scene.replace(**{"mesh.h_fracture": 2})``."""
@@ -517,6 +573,8 @@ TABLES: dict[str, type] = {
 
 
 def _table_to_dict(name: str, obj: Any) -> dict[str, Any]:
+    if name == "effects":
+        return obj.switches()
     if name == "fractures":
         d: dict[str, Any] = {"tolerance": obj.tolerance}
         if obj.file is not None:
@@ -580,6 +638,30 @@ def _parse_simple(cls: type, raw: Mapping[str, Any], name: str, *, extra: Iterab
     return {k: specs[k](v, f"{name}.{k}") for k, v in raw.items() if k in specs}
 
 
+
+def _field_parser(f: dataclasses.Field) -> Parser | None:
+    """The parser of a table field: its ``_spec`` metadata, else one inferred from its type
+    (``float``, ``int``, ``bool``, ``str``; tables of registered effects may be plain dataclasses)."""
+    if "parse" in f.metadata:
+        return f.metadata["parse"]
+    kind = f.type if isinstance(f.type, str) else getattr(f.type, "__name__", "")
+    return {"float": _number(), "int": _integer(), "bool": _boolean}.get(kind) or (
+        _string if kind == "str" else None)
+
+
+def _string(value: Any, key: str) -> str:
+    if not isinstance(value, str):
+        raise _fail(key, f"expected a string, got {_describe(value)}")
+    return value
+
+
+def _parse_table(cls: type, raw: Mapping[str, Any], name: str) -> Any:
+    """A registered effect's scene table: every field of the dataclass ``cls`` is a key."""
+    specs = {f.name: _field_parser(f) for f in fields(cls)}
+    _check_keys(raw, [k for k, v in specs.items() if v is not None], name)
+    return cls(**{k: specs[k](v, f"{name}.{k}") for k, v in raw.items()})
+
+
 def _parse_domain(raw: Mapping[str, Any]) -> Domain:
     domain = Domain(**_parse_simple(Domain, raw, "domain"))
     xmin, ymin, xmax, ymax = domain.box
@@ -619,35 +701,34 @@ def _resolve_fracture_file(value: Any, base_dir: Path) -> Path:
 
 
 def _parse_effects(raw: Mapping[str, Any], has_fractures: bool) -> Effects:
-    values = _parse_simple(Effects, raw, "effects")
-    # Dependent effects default to on only when what they need is on.
-    values.setdefault("mechanics", True)
-    values.setdefault("flow", True)
-    values.setdefault("gravity", True)
-    values.setdefault("contact", has_fractures and values["mechanics"])
-    values.setdefault("friction", values["contact"])
-    values.setdefault("dilation", values["friction"])
-    values.setdefault("fluid_compressibility", values["flow"])
-    return Effects(**values)
+    from .equations import effects as fx  # the registry: each effect's default and requirements
+
+    reg = fx.registry()
+    _check_keys(raw, list(reg), "effects")
+    values = {k: _boolean(v, f"effects.{k}") for k, v in raw.items()}
+    # Dependent effects default to on only when what they need is on (the effects' own defaults).
+    values = fx.defaults(values, has_fractures)
+    builtin = {f.name for f in fields(Effects) if f.name != "extra"}
+    extra = tuple((k, v) for k, v in values.items() if k not in builtin)
+    return Effects(**{k: v for k, v in values.items() if k in builtin}, extra=extra)
 
 
 def check_effects(effects: Effects, has_fractures: bool) -> None:
-    """Reject effect combinations the scene cannot support; the message names the combination."""
-    rules = [
-        (effects.contact and not has_fractures,
-         "effects.contact = true needs fractures, but the scene has none"),
-        (effects.contact and not effects.mechanics,
-         "effects.contact = true needs effects.mechanics = true"),
-        (effects.friction and not effects.contact,
-         "effects.friction = true needs effects.contact = true (friction without contact)"),
-        (effects.dilation and not effects.friction,
-         "effects.dilation = true needs effects.friction = true (dilation without friction)"),
-        (effects.fluid_compressibility and not effects.flow,
-         "effects.fluid_compressibility = true needs effects.flow = true"),
-    ]
-    for bad, message in rules:
-        if bad:
-            raise SceneError(message, key="effects")
+    """Reject effect combinations the scene cannot support; the message names the combination
+    (the rules are the effects' declared requirements, :func:`refstate_dfm.equations.effects.resolve`)."""
+    from .equations import effects as fx
+
+    try:
+        fx.resolve(effects.switches(), has_fractures)
+    except fx.EffectError as err:
+        raise SceneError(str(err), key="effects") from None
+
+
+def effect_tables() -> dict[str, type]:
+    """Scene tables of registered effects (``Effect.table``), by effect name."""
+    from .equations import effects as fx
+
+    return {name: e.table for name, e in fx.registry().items() if e.table is not None}
 
 
 def _parse_boundary(raw: Mapping[str, Any]) -> Boundary:
@@ -761,10 +842,12 @@ def _parse_simulation(raw: Mapping[str, Any], domain: Domain) -> Simulation:
 def _build(raw: Mapping[str, Any], *, base_dir: Path, path: Path | None) -> Scene:
     if not isinstance(raw, Mapping):
         raise SceneError(f"a scene must be a table of tables, got {_describe(raw)}")
+    extra_tables = effect_tables()
+    allowed = [*TABLES, *extra_tables]
     for name in raw:
-        if name not in TABLES:
-            raise _fail(name, f"unknown table [{name}]{_suggest(name, TABLES)} "
-                              f"(allowed: {', '.join(TABLES)})")
+        if name not in allowed:
+            raise _fail(name, f"unknown table [{name}]{_suggest(name, allowed)} "
+                              f"(allowed: {', '.join(allowed)})")
     domain = _parse_domain(_table(raw, "domain"))
     fractures = _parse_fractures(_table(raw, "fractures"), base_dir)
     mesh = Mesh(**_parse_simple(Mesh, _table(raw, "mesh"), "mesh"))
@@ -783,6 +866,7 @@ def _build(raw: Mapping[str, Any], *, base_dir: Path, path: Path | None) -> Scen
         boundary=_parse_boundary(_table(raw, "boundary")),
         initialization=_parse_initialization(_table(raw, "initialization")),
         simulation=_parse_simulation(_table(raw, "simulation"), domain) if "simulation" in raw else None,
+        extensions={name: _parse_table(cls, _table(raw, name), name) for name, cls in extra_tables.items()},
         path=path,
         _raw=copy.deepcopy(dict(raw)),
         _base_dir=base_dir,
@@ -825,8 +909,9 @@ def _apply_overrides(raw: Mapping[str, Any], overrides: Mapping[str, Any]) -> di
         if len(parts) < 2 or not all(parts):
             raise SceneError(f"override {key!r}: expected a dotted key table.key, "
                              f"e.g. mesh.h_fracture", key=key)
-        if parts[0] not in TABLES:
-            raise SceneError(f"override {key}: unknown table {parts[0]!r}{_suggest(parts[0], TABLES)}",
+        allowed = [*TABLES, *effect_tables()]
+        if parts[0] not in allowed:
+            raise SceneError(f"override {key}: unknown table {parts[0]!r}{_suggest(parts[0], allowed)}",
                              key=key)
         if parts[0] == "initialization" and parts[1] == "schedule" and len(parts) > 2:
             parts = [*parts[:2], ".".join(parts[2:])]  # schedule keys contain dots

@@ -3,13 +3,18 @@ condition is caught on a state crafted to violate it, and converged solves pass.
 from __future__ import annotations
 
 from dataclasses import replace
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 import pytest
 
-from refstate_dfm.equations.contact_conditions import (CONDITIONS, DEFAULT_TOL, REACTION_TOL,
-                                                       check_contact_conditions, evaluate_conditions)
+from refstate_dfm.equations.contact_conditions import (
+    CONDITIONS,
+    DEFAULT_TOL,
+    REACTION_TOL,
+    check_contact_conditions,
+    evaluate_conditions,
+)
 from refstate_dfm.model import build
 from refstate_dfm.scene import scene_from_dict
 from refstate_dfm.studies.hard_cases import MECH, merge
@@ -60,7 +65,7 @@ def test_friction_off_requires_zero_tangential_traction() -> None:
 
 
 # ----------------------------------------------------------------------------- on a model
-@lru_cache(maxsize=None)
+@cache
 def slipping_model():
     """An X with friction 0.1 under shear: every fracture cell slips in the first step."""
     sc = scene_from_dict(merge(MECH, {"fractures": {"segments": [[2.0, 2.0, 8.0, 8.0], [2.0, 8.0, 8.0, 2.0]]},

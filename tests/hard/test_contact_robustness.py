@@ -13,16 +13,20 @@ c = E / (L t_char).
 """
 from __future__ import annotations
 
-from functools import lru_cache
+from functools import cache
 
 import numpy as np
 import pytest
 
 from refstate_dfm.discretization.stiffness import isotropic_stiffness
-from refstate_dfm.equations.contact_mechanics import (ContactMechanics, ContactParameters,
-                                                      default_contact_constant)
-from refstate_dfm.equations.mechanics import (MechanicsSetupError, build_mechanics_operators,
-                                              floating_blocks, mechanics_bc, traction_load)
+from refstate_dfm.equations.contact_mechanics import ContactMechanics, ContactParameters, default_contact_constant
+from refstate_dfm.equations.mechanics import (
+    MechanicsSetupError,
+    build_mechanics_operators,
+    floating_blocks,
+    mechanics_bc,
+    traction_load,
+)
 from refstate_dfm.geometry.cleanup import clean_network
 from refstate_dfm.geometry.mesher import mesh_network
 from refstate_dfm.grids.mdgrid import build_mdgrid
@@ -49,7 +53,7 @@ def record(case: str, value: object) -> None:
 
 
 # ----------------------------------------------------------------------------- problems
-@lru_cache(maxsize=None)
+@cache
 def grid(segments: tuple[tuple[float, float, float, float], ...], h: float = 0.02, h_far: float = 0.1):
     net, _ = clean_network(np.array(segments, dtype=float), BOX, 1e-6)
     return build_mdgrid(mesh_network(net, BOX, h, h_far, quiet=True), BOX)
@@ -73,7 +77,7 @@ def kinked_segments(angles=(15.0, 30.0, 45.0), piece: float = 0.18) -> tuple[tup
     return tuple(out)
 
 
-@lru_cache(maxsize=None)
+@cache
 def operators(segments, sides: tuple[tuple[str, str], ...]):
     mdg = grid(segments)
     return build_mechanics_operators(mdg, isotropic_stiffness(MU, LAM, mdg.matrix.num_cells),

@@ -140,3 +140,9 @@ def test_sweep_coarse_torque_defect() -> None:
     """Regression from the property sweep: a legitimate coarse-mesh torque defect of 1.6e-3."""
     r = run("sweep_coarse_torque_defect")
     assert 1e-3 < r.values["rigid_reaction"] <= 1e-2
+
+
+def test_false_convergence_small_step() -> None:
+    """Issue 14: no ``converged = True`` with a non-equilibrium X0; the stop names the residual."""
+    r = run("false_convergence_small_step")
+    assert "matrix_mass" in r.message  # where the state is not at rest

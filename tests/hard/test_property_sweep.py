@@ -47,7 +47,8 @@ DOCUMENTED = {
     ("stopped", "cycling"): r"cycling between contact states.*cell \d+: ",
     ("stopped", "max_iterations"): r"residual history|without meeting the stopping rule",
     ("stopped", "non_finite"): r"non-finite .* in ",
-    ("stopped", "singular"): r"singular Jacobian.*(empty equations|unknowns no equation|rigid-body mode|floating block)",
+    ("stopped", "singular"):
+        r"singular Jacobian.*(empty equations|unknowns no equation|rigid-body mode|floating block)",
     ("raised", "SceneError"): r"^[\w.\[\]]+: |needs fractures",
     ("raised", "NetworkError"): r".",
     ("raised", "MeshError"): r".",

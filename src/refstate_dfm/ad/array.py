@@ -8,8 +8,8 @@ residual functions are plain Python functions of AdArrays (DESIGN ยง2, METHODS ย
 """
 from __future__ import annotations
 
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass
-from typing import Iterable, Mapping, Union
 
 import numpy as np
 import scipy.sparse as sps
@@ -29,7 +29,7 @@ class Diag:
         return (self.d.size, self.d.size)
 
 
-Block = Union[Diag, sps.csr_matrix]
+Block = Diag | sps.csr_matrix
 
 
 def _as_csr(b: Block) -> sps.csr_matrix:
@@ -86,7 +86,7 @@ class AdArray:
         return sps.hstack([self.block(n, s) for n, s in variables], format="csr")
 
     # ---------------------------------------------------------------- arithmetic
-    def _binary(self, other: "AdLike", sign: float) -> "AdArray":
+    def _binary(self, other: AdLike, sign: float) -> AdArray:
         if isinstance(other, AdArray):
             jac = dict(self.jac)
             for k, b in other.jac.items():
@@ -95,26 +95,26 @@ class AdArray:
             return AdArray(self.val + sign * other.val, jac)
         return AdArray(self.val + sign * np.asarray(other, dtype=float), self.jac)
 
-    def __add__(self, other: "AdLike") -> "AdArray":
+    def __add__(self, other: AdLike) -> AdArray:
         return self._binary(other, 1.0)
 
     __radd__ = __add__
 
-    def __sub__(self, other: "AdLike") -> "AdArray":
+    def __sub__(self, other: AdLike) -> AdArray:
         return self._binary(other, -1.0)
 
-    def __rsub__(self, other: "AdLike") -> "AdArray":
+    def __rsub__(self, other: AdLike) -> AdArray:
         return (-self) + other
 
-    def __neg__(self) -> "AdArray":
+    def __neg__(self) -> AdArray:
         return self.scale(-np.ones(self.val.size))
 
-    def scale(self, s: np.ndarray | float) -> "AdArray":
+    def scale(self, s: np.ndarray | float) -> AdArray:
         """Multiply by constants (elementwise)."""
         s = np.broadcast_to(np.asarray(s, dtype=float), self.val.shape)
         return AdArray(s * self.val, {k: _scale_rows(b, s) for k, b in self.jac.items()})
 
-    def __mul__(self, other: "AdLike") -> "AdArray":
+    def __mul__(self, other: AdLike) -> AdArray:
         if isinstance(other, AdArray):
             a = self.scale(other.val)
             b = other.scale(self.val)
@@ -125,37 +125,37 @@ class AdArray:
 
     __rmul__ = __mul__
 
-    def __truediv__(self, other: "AdLike") -> "AdArray":
+    def __truediv__(self, other: AdLike) -> AdArray:
         if isinstance(other, AdArray):
             return self * other.reciprocal()
         return self.scale(1.0 / np.asarray(other, dtype=float))
 
-    def __rtruediv__(self, other: "AdLike") -> "AdArray":
+    def __rtruediv__(self, other: AdLike) -> AdArray:
         return self.reciprocal() * other
 
-    def reciprocal(self) -> "AdArray":
+    def reciprocal(self) -> AdArray:
         return self.apply(1.0 / self.val, -1.0 / self.val**2)
 
-    def __pow__(self, p: float) -> "AdArray":
+    def __pow__(self, p: float) -> AdArray:
         return self.apply(self.val**p, p * self.val ** (p - 1))
 
-    def __rmatmul__(self, op: sps.spmatrix) -> "AdArray":
+    def __rmatmul__(self, op: sps.spmatrix) -> AdArray:
         op = sps.csr_matrix(op)
         return AdArray(op @ self.val, {k: _matmul(op, b) for k, b in self.jac.items()})
 
-    def apply(self, value: np.ndarray, derivative: np.ndarray) -> "AdArray":
+    def apply(self, value: np.ndarray, derivative: np.ndarray) -> AdArray:
         """Elementwise function with given value and derivative at ``self.val`` (chain rule)."""
         return AdArray(value, {k: _scale_rows(b, derivative) for k, b in self.jac.items()})
 
     # ---------------------------------------------------------------- indexing
-    def __getitem__(self, idx) -> "AdArray":
+    def __getitem__(self, idx) -> AdArray:
         rows = np.arange(self.val.size)[idx]
         sel = sps.csr_matrix((np.ones(rows.size), (np.arange(rows.size), rows)),
                              shape=(rows.size, self.val.size))
         return sel @ self
 
 
-AdLike = Union[AdArray, np.ndarray, float]
+AdLike = AdArray | np.ndarray | float
 
 
 def variable(name: str, value: np.ndarray) -> AdArray:

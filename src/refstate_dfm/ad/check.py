@@ -1,7 +1,7 @@
 """Finite-difference check of AD Jacobians, used by the tests on every residual."""
 from __future__ import annotations
 
-from typing import Callable, Mapping
+from collections.abc import Callable, Mapping
 
 import numpy as np
 
@@ -53,7 +53,7 @@ def _compare(jac: np.ndarray, fd: np.ndarray, rtol: float, atol: float) -> float
     return float(diff.max()) if diff.size else 0.0
 
 
-def assert_system_jacobian(fun: Callable[[np.ndarray], tuple[np.ndarray, "object"]], x: np.ndarray,
+def assert_system_jacobian(fun: Callable[[np.ndarray], tuple[np.ndarray, object]], x: np.ndarray,
                            rtol: float = 1e-6, atol: float = 1e-8, eps: float = 1e-7) -> float:
     """Like :func:`assert_jacobian` for an assembled system ``fun(x) -> (residual, sparse J)``."""
     x = np.asarray(x, dtype=float)

@@ -15,7 +15,8 @@ make the discrete hydrostatic state carry zero flux also for a compressible flui
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections.abc import Callable
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -78,23 +79,41 @@ def pressure_from_potential(psi, rho_ref: float, compressibility: float, p_ref: 
 
 @dataclass(frozen=True)
 class Fluid:
-    """A single-phase fluid: reference density at ``pressure_ref``, compressibility, viscosity."""
+    """A single-phase fluid: reference density at ``pressure_ref``, compressibility, viscosity.
+
+    ``density_law`` / ``mobility_law`` are the registered laws of ``fluid.density`` and
+    ``fluid.mobility`` (:mod:`refstate_dfm.constitutive.laws`; default: eq. (3e) and ρ/μ). The
+    pressure potential is the exact integral of the exponential law: with another density law
+    the flow equations use the cell form of gravity (:mod:`refstate_dfm.equations.flow`).
+    """
 
     density_ref: float = 1000.0
     compressibility: float = 0.0
     pressure_ref: float = 0.0
     viscosity: float = 1e-3
+    density_law: Callable | None = field(default=None, compare=False)
+    mobility_law: Callable | None = field(default=None, compare=False)
 
     def __post_init__(self) -> None:
         if not (self.density_ref > 0 and self.viscosity > 0 and self.compressibility >= 0):
             raise ValueError(f"invalid fluid {self}: density and viscosity must be positive, "
                              "compressibility non-negative")
 
+    @property
+    def exponential(self) -> bool:
+        """True when the density law is eq. (3e) (the potential form of gravity is exact)."""
+        return self.density_law is None or getattr(self.density_law, "fn", None) is density
+
     def density(self, p):
-        return density(p, self.density_ref, self.compressibility, self.pressure_ref)
+        if self.density_law is None:
+            return density(p, self.density_ref, self.compressibility, self.pressure_ref)
+        return self.density_law(p, rho_ref=self.density_ref, compressibility=self.compressibility,
+                                p_ref=self.pressure_ref)
 
     def mobility(self, p):
-        return mobility(self.density(p), self.viscosity)
+        if self.mobility_law is None:
+            return mobility(self.density(p), self.viscosity)
+        return self.mobility_law(self.density(p), viscosity=self.viscosity)
 
     def potential(self, p):
         return pressure_potential(p, self.density_ref, self.compressibility, self.pressure_ref)
@@ -112,3 +131,15 @@ def hydrostatic_pressure(points: np.ndarray, fluid: Fluid, gravity, datum_point,
     g = np.asarray(gravity, dtype=float).reshape(2)
     psi = fluid.potential(float(datum_pressure)) + (x - np.asarray(datum_point, dtype=float)) @ g
     return fluid.pressure(psi)
+
+
+def _register() -> None:
+    from .laws import register_law
+
+    register_law("fluid.density", "exponential", density, equation="(3e)",
+                 description="rho = rho_ref exp(c (p - p_ref)), p_ref a laboratory pressure (not p0)")
+    register_law("fluid.mobility", "constant_viscosity", mobility, equation="(4a)",
+                 description="rho / mu_f")
+
+
+_register()

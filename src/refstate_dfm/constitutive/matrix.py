@@ -42,10 +42,30 @@ def porosity(phi0: np.ndarray, alpha_div_du: AdArray | np.ndarray, dp: AdArray |
 
 
 def reference_porosity(phi_ref: np.ndarray | float, alpha: np.ndarray | float, bulk_modulus: np.ndarray | float,
-                       sigma0: np.ndarray, p0: np.ndarray, biot_modulus_inv: np.ndarray | float) -> np.ndarray:
+                       sigma0: np.ndarray, p0: np.ndarray | float, biot_modulus_inv: np.ndarray | float) -> np.ndarray:
     """phi0 = phi_ref + (alpha^2 / K_dr) tr(sigma0) + p0 / M (eq. (3d)); 2D trace xx + yy."""
     tr = sigma0[:, 0] + sigma0[:, 1]
-    return np.asarray(phi_ref) + np.asarray(alpha) ** 2 / np.asarray(bulk_modulus) * tr + p0 * np.asarray(biot_modulus_inv)
+    return (np.asarray(phi_ref) + np.asarray(alpha) ** 2 / np.asarray(bulk_modulus) * tr
+            + p0 * np.asarray(biot_modulus_inv))
+
+
+def reference_porosity_consistent(phi_ref, alpha: np.ndarray | float, bulk_modulus: np.ndarray | float,
+                                  sigma0: np.ndarray, p0: np.ndarray | float,
+                                  biot_modulus_inv: np.ndarray | float):
+    """phi0 = phi_ref + alpha/(2 K_dr) tr(sigma0) + (alpha^2/K_dr + 1/M) p0: (3c) integrated with (3a).
+
+    From the stress-free state (u = 0, p = 0, sigma = 0, phi = phi_ref), (3a) in plane strain
+    gives tr sigma0 = 2 K_dr eps_v - 2 alpha p0 (2D trace xx + yy, K_dr = lambda + mu), so
+    eps_v = (tr sigma0 + 2 alpha p0) / (2 K_dr), and (3c) phi0 = phi_ref + alpha eps_v + p0/M is
+    the expression above: the porosity that the model's own laws (3a), (3c) assign to the state
+    (sigma0, p0), unlike the paper's (3d) (:func:`reference_porosity`), which has alpha^2 in front
+    of tr sigma0 and no alpha^2 p0 / K_dr. ``phi_ref`` may be an AdArray (the law's primary input).
+    """
+    k = np.asarray(bulk_modulus, dtype=float)
+    a = np.asarray(alpha, dtype=float)
+    s0 = np.asarray(sigma0, dtype=float)
+    tr = s0[:, 0] + s0[:, 1]
+    return phi_ref + (a / (2.0 * k) * tr + (a * a / k + np.asarray(biot_modulus_inv, dtype=float)) * p0)
 
 
 def drained_bulk_modulus(mu: float, lam: float) -> float:
@@ -62,3 +82,44 @@ def biot_modulus_inverse(alpha: float, phi_ref: float, bulk_modulus: float, flui
     """
     inv = (alpha - phi_ref) * (1.0 - alpha) / bulk_modulus
     return inv + (phi_ref * fluid_compressibility if include_fluid else 0.0)
+
+
+def stress_linear_elastic(strain_stress, sigma0, alpha, dp, pressure_stress=None):
+    """The (3a) law in its registry form: first argument the increment ``C eps(u - u0)``.
+
+    ``pressure_stress`` (Nc, 3), if given, is the discrete pressure part of the cell stress for
+    ``p - p0`` (MPSA-Biot: the pressure force recovered per cell), used in place of
+    ``-alpha (p - p0) I``; the two agree for a uniform pressure away from boundaries.
+    """
+    if pressure_stress is None:
+        return total_stress(sigma0, strain_stress, alpha, dp)
+    return np.asarray(sigma0, dtype=float) + strain_stress + pressure_stress
+
+
+def porosity_biot(alpha_div_du, phi0, dp, biot_modulus_inv, volumes, consistency=0.0):
+    """The (3c) law in its registry form: first argument the increment ``alpha div(u - u0)``."""
+    return porosity(phi0, alpha_div_du, dp, biot_modulus_inv, volumes, consistency)
+
+
+def reference_porosity_given(phi_ref):
+    """phi0 = the given in-situ porosity (``rock.reference_porosity = "given"``)."""
+    return phi_ref
+
+
+def _register() -> None:
+    from .laws import register_law
+
+    register_law("matrix.stress", "linear_elastic", stress_linear_elastic, equation="(3a)",
+                 description="sigma = sigma0 + C eps(u - u0) - alpha (p - p0) I")
+    register_law("matrix.porosity", "biot", porosity_biot, equation="(3c)",
+                 description="phi = phi0 + alpha div(u - u0) + (p - p0)/M (+ MPSA consistency term)")
+    register_law("matrix.reference_porosity", "given", reference_porosity_given, equation="-",
+                 description="phi0 = rock.porosity (the in-situ value)")
+    register_law("matrix.reference_porosity", "stress", reference_porosity, equation="(3d)",
+                 description="phi0 = phi_ref + alpha^2/K_dr tr(sigma0) + p0/M")
+    register_law("matrix.reference_porosity", "stress_consistent", reference_porosity_consistent,
+                 equation="(3c)+(3a) integrated",
+                 description="phi0 = phi_ref + alpha/(2 K_dr) tr(sigma0) + (alpha^2/K_dr + 1/M) p0")
+
+
+_register()

@@ -24,10 +24,10 @@ class ReferenceState:
         v = self.values.get(name)
         return np.zeros(size) if v is None else v
 
-    def updated(self, increments: dict[str, np.ndarray], **changes) -> "ReferenceState":
+    def updated(self, increments: dict[str, np.ndarray], **changes) -> ReferenceState:
         """X0 + dX (paper Algorithm 1, line 3), keeping the boundary data unless changed."""
         vals = {k: self.values.get(k, 0.0) + v for k, v in increments.items()}
         return replace(self, values=vals, **changes)
 
-    def copy(self) -> "ReferenceState":
+    def copy(self) -> ReferenceState:
         return replace(self, values={k: v.copy() for k, v in self.values.items()})

@@ -71,20 +71,20 @@ class ScalarBC:
 
     # ------------------------------------------------------------------ constructors
     @classmethod
-    def all_dirichlet(cls, grid: Grid, values: np.ndarray | float = 0.0) -> "ScalarBC":
+    def all_dirichlet(cls, grid: Grid, values: np.ndarray | float = 0.0) -> ScalarBC:
         """Dirichlet on every boundary face."""
         return cls(dirichlet=grid.boundary_faces.copy(),
                    values=np.broadcast_to(np.asarray(values, dtype=float), (grid.num_faces,)))
 
     @classmethod
-    def all_neumann(cls, grid: Grid, values: np.ndarray | float = 0.0) -> "ScalarBC":
+    def all_neumann(cls, grid: Grid, values: np.ndarray | float = 0.0) -> ScalarBC:
         """Neumann on every boundary face (default: no flow)."""
         return cls(dirichlet=np.zeros(grid.num_faces, dtype=bool),
                    values=np.broadcast_to(np.asarray(values, dtype=float), (grid.num_faces,)))
 
     @classmethod
     def from_faces(cls, grid: Grid, dirichlet_faces=(), neumann_faces=None,
-                   values: np.ndarray | float = 0.0) -> "ScalarBC":
+                   values: np.ndarray | float = 0.0) -> ScalarBC:
         """From face id lists; with ``neumann_faces`` given, types are checked to be complete."""
         d = np.zeros(grid.num_faces, dtype=bool)
         d[np.asarray(dirichlet_faces, dtype=np.int64)] = True
@@ -97,7 +97,7 @@ class ScalarBC:
         bc.face_types(grid)
         return bc
 
-    def with_values(self, values: np.ndarray) -> "ScalarBC":
+    def with_values(self, values: np.ndarray) -> ScalarBC:
         """The same types with new data."""
         return replace(self, values=values)
 

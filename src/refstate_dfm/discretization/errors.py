@@ -3,8 +3,10 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..errors import InputError
 
-class DiscretizationError(ValueError):
+
+class DiscretizationError(InputError):
     """A discretization cannot be built from the given data (names the offending items)."""
 
 

@@ -115,14 +115,14 @@ class VectorBC:
 
     # ------------------------------------------------------------------ constructors
     @classmethod
-    def all_dirichlet(cls, grid: Grid, values=0.0) -> "VectorBC":
+    def all_dirichlet(cls, grid: Grid, values=0.0) -> VectorBC:
         """Both components Dirichlet on every boundary face (global axes)."""
         bnd = grid.boundary_faces
         return cls(dirichlet=np.column_stack([bnd, bnd]), neumann=np.zeros((grid.num_faces, 2), bool),
                    values=np.broadcast_to(np.asarray(values, dtype=float), (grid.num_faces, 2)))
 
     @classmethod
-    def all_neumann(cls, grid: Grid, values=0.0) -> "VectorBC":
+    def all_neumann(cls, grid: Grid, values=0.0) -> VectorBC:
         """Both components Neumann on every boundary face (global axes); default traction-free."""
         bnd = grid.boundary_faces
         return cls(dirichlet=np.zeros((grid.num_faces, 2), bool), neumann=np.column_stack([bnd, bnd]),
@@ -130,7 +130,7 @@ class VectorBC:
 
     @classmethod
     def from_faces(cls, grid: Grid, *, dirichlet=(), neumann=(), rollers=(),
-                   dirichlet_x=(), dirichlet_y=(), values=None) -> "VectorBC":
+                   dirichlet_x=(), dirichlet_y=(), values=None) -> VectorBC:
         """Types per face group; every boundary face must be covered exactly once.
 
         ``dirichlet`` / ``neumann``: both global components; ``rollers``: normal Dirichlet and
@@ -166,7 +166,7 @@ class VectorBC:
         bc.face_types(grid)
         return bc
 
-    def with_values(self, values) -> "VectorBC":
+    def with_values(self, values) -> VectorBC:
         """The same types and basis with new data ((Nf, 2) or interleaved (2 Nf,))."""
         return replace(self, values=values)
 

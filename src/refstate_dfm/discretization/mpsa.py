@@ -19,7 +19,8 @@ local system imposes traction and displacement continuity on interior subfaces (
 continuity points ``x_f + eta (x_v - x_f)``) and the boundary conditions on boundary
 subfaces (at face midpoints). The implementation eliminates the displacement continuity by
 taking the displacements at the continuity points as local unknowns (see :class:`_Context`),
-so each region solves a system of size 2 x (number of subfaces). Hooke's law is split ``C = Cs + Ca`` (:meth:`Stiffness.split`);
+so each region solves a system of size 2 x (number of subfaces). Hooke's law is split
+``C = Cs + Ca`` (:meth:`Stiffness.split`);
 ``Cs`` acts on the subcell gradient and ``Ca`` (the transposed off-diagonal coefficients) on
 the volume-weighted region average ``Gbar``, so the subface traction is
 ``n . (Cs_K : G_K + Ca_K : Gbar)``. All regions of equal shape are assembled as stacked

@@ -44,7 +44,7 @@ class Stiffness:
         return self.values.shape[0]
 
     # ------------------------------------------------------------------ validation
-    def validate(self, num_cells: int | None = None, rtol: float = 1e-10) -> "Stiffness":
+    def validate(self, num_cells: int | None = None, rtol: float = 1e-10) -> Stiffness:
         """Check shape, finiteness, symmetries and positive definiteness; name bad cells."""
         v = self.values
         if num_cells is not None and v.shape[0] != num_cells:

@@ -9,7 +9,8 @@ slip increment ``s`` over the step, so in slip ``lambda_t = b s/|s|`` is *aligne
 Everything is unscaled by the solver's row scaling and nondimensional in the units of the
 model: tractions in ``t_char`` (``lambda``), displacements in ``u_char = 1/c`` (``c * jump``).
 Per fracture cell, with ``g`` the normal gap the normal law sees (``[u - u0]_n + a_mech,0``
-minus the dilation gap ``tan(theta) |[u - u0]_t|``) and ``b = mu max(-lambda_n, 0)``:
+minus the gap of the scene's normal law (2b): the dilation term ``tan(theta) |[u - u0]_t|``, and the
+Barton-Bandis closure if it is the law), both from the model's laws, and ``b = mu max(-lambda_n, 0)``:
 
 =====================  =============================================================
 ``normal_traction``    ``max(lambda_n, 0)``: no tension in contact
@@ -179,8 +180,9 @@ def check_contact_conditions(model, reference, dx: np.ndarray | None = None, dx_
     lam = state["lambda"].reshape(-1, 2)
     jump = (jump_op @ parts["u_m"]).reshape(-1, 2)  # [u - u0], local (t, n)
     slip = (jump_op @ (parts["u_m"] - prev["u_m"])).reshape(-1, 2)[:, 0]
-    dilation = np.tan(p.dilation_angle) * np.abs(jump[:, 0]) if "dilation" in model.effects else 0.0
-    gap = jump[:, 1] + p.reference_aperture - dilation
+    # a_mech - g by the model's own laws (2a), (2b) (the contact effect's normal gap)
+    ng = model.part("contact").normal_gap(model.evaluation(d, d_prev, law_ref, np.inf, p, jacobian=False))
+    gap = np.asarray(ng.aperture_mech.val) - np.asarray(getattr(ng.gap, "val", ng.gap))
     res_n = res_t = None
     if finite:
         eqs = model.residual(d, d_prev, law_ref, model.scene.initialization.pseudo_time_step, p, jacobian=False)

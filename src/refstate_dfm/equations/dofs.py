@@ -6,8 +6,8 @@ AdArrays. Nothing here knows physics: the assembler stacks whatever the effects 
 """
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Mapping
 
 import numpy as np
 import scipy.sparse as sps
@@ -30,7 +30,7 @@ class DofMap:
             object.__setattr__(self, "components", (1,) * len(self.names))
 
     @classmethod
-    def from_dict(cls, sizes: Mapping[str, int], components: Mapping[str, int] | None = None) -> "DofMap":
+    def from_dict(cls, sizes: Mapping[str, int], components: Mapping[str, int] | None = None) -> DofMap:
         comp = components or {}
         return cls(tuple(sizes), tuple(int(v) for v in sizes.values()), tuple(comp.get(k, 1) for k in sizes))
 

@@ -50,20 +50,23 @@ for a = 0.1 mm is far below the model's resolution anyway).
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 import scipy.sparse as sps
 
 from ..ad import AdArray
+from ..ad.array import AdLike
 from ..constitutive.fluid import Fluid
 from ..constitutive.fracture import permeability_cubic
 from ..discretization.bc import ScalarBC
 from ..discretization.errors import BoundaryConditionError
-from ..discretization.fracture_flow import (FractureFlowGeometry, face_fluxes, fracture_flow_geometry)
+from ..discretization.fracture_flow import FractureFlowGeometry, face_fluxes, fracture_flow_geometry
 from ..discretization.mpfa import FlowDiscretization, mpfa
 from ..discretization.tpfa import tpfa
+from ..errors import InputError
 from ..grids.mdgrid import MixedDimensionalGrid
+from .effects import FRACTURE, INTERFACE, MATRIX, Effect, Evaluation, Var, _register_builtin
 
 GRAVITY_FORMS = ("potential", "cell")
 
@@ -229,7 +232,7 @@ def build_flow_operators(mdg: MixedDimensionalGrid, K, bc: ScalarBC, method: str
 
 
 # ---------------------------------------------------------------------------- helpers
-def upwind(flux, mobility_pos, mobility_neg):
+def upwind(flux: AdLike, mobility_pos: AdLike, mobility_neg: AdLike) -> AdLike:
     """Upstream mobility per face: ``mobility_pos`` where the Darcy flux is ≥ 0, else ``mobility_neg``.
 
     ``flux`` is the current Darcy flux (its value decides, no derivative is taken through the
@@ -266,7 +269,8 @@ def _matrix_potential_data(ops: FlowOperators, fluid: Fluid, p, v_m, bc_values):
     return arg, rho, data, qn
 
 
-def matrix_darcy_flux(ops: FlowOperators, fluid: Fluid, p, v_m, *, bc_values=None):
+def matrix_darcy_flux(ops: FlowOperators, fluid: Fluid, p: AdLike, v_m: AdLike, *,
+                      bc_values: np.ndarray | None = None) -> AdLike:
     """Volumetric matrix Darcy flux q (Nf) = −∫ K(∇p − ρ g)·n (eq. (4a) flux); ``q = v_m`` on walls."""
     arg, rho, data, qn = _matrix_potential_data(ops, fluid, p, v_m, bc_values)
     d = ops.discretization
@@ -282,7 +286,8 @@ def matrix_darcy_flux(ops: FlowOperators, fluid: Fluid, p, v_m, *, bc_values=Non
     return w * keep + qn
 
 
-def matrix_pressure_trace(ops: FlowOperators, fluid: Fluid, p, v_m, *, bc_values=None):
+def matrix_pressure_trace(ops: FlowOperators, fluid: Fluid, p: AdLike, v_m: AdLike, *,
+                          bc_values: np.ndarray | None = None) -> AdLike:
     """Matrix pressure reconstructed on the wall face of every mortar cell (Nm), by MPFA/TPFA."""
     arg, rho, data, _ = _matrix_potential_data(ops, fluid, p, v_m, bc_values)
     tr = ops.trace_cell @ arg + ops.trace_face @ data
@@ -291,12 +296,13 @@ def matrix_pressure_trace(ops: FlowOperators, fluid: Fluid, p, v_m, *, bc_values
     return tr + ops.trace_gravity @ rho
 
 
-def fracture_transmissivity(a_hydr):
+def fracture_transmissivity(a_hydr: AdLike) -> AdLike:
     """Tangential transmissivity per unit depth a_hydr · κ_f = a_hydr³/12 (eqs. (2d), (4b))."""
     return a_hydr * permeability_cubic(a_hydr)
 
 
-def fracture_darcy_flux(ops: FlowOperators, fluid: Fluid, p_f, transmissivity, *, fracture_bc_values=None):
+def fracture_darcy_flux(ops: FlowOperators, fluid: Fluid, p_f: AdLike, transmissivity: AdLike, *,
+                        fracture_bc_values: np.ndarray | None = None) -> AdLike:
     """Volumetric fracture fluxes per fracture face (pairs, then Dirichlet ends), no mobility."""
     geom = ops.fracture
     pb = ops.fracture_values(fracture_bc_values)
@@ -313,14 +319,15 @@ def fracture_darcy_flux(ops: FlowOperators, fluid: Fluid, p_f, transmissivity, *
 
 
 # ---------------------------------------------------------------------------- mass fluxes
-def interface_mass_flux(ops: FlowOperators, fluid: Fluid, v_m, p, p_f):
+def interface_mass_flux(ops: FlowOperators, fluid: Fluid, v_m: AdLike, p: AdLike, p_f: AdLike) -> AdLike:
     """Upwinded (ρ/μ) v_m per mortar cell: matrix cell if v_m ≥ 0, else fracture cell."""
     lam_m = ops.mortar_matrix_cell @ fluid.mobility(p)
     lam_f = ops.fracture_to_mortar @ fluid.mobility(p_f)
     return upwind(v_m, lam_m, lam_f) * v_m
 
 
-def matrix_mass_flux(ops: FlowOperators, fluid: Fluid, p, v_m, p_f, *, bc_values=None):
+def matrix_mass_flux(ops: FlowOperators, fluid: Fluid, p: AdLike, v_m: AdLike, p_f: AdLike, *,
+                     bc_values: np.ndarray | None = None) -> AdLike:
     """Mass flux (Nf, kg/s): upwinded (ρ/μ) q on outer/interior faces, interface mass flux on walls."""
     q = matrix_darcy_flux(ops, fluid, p, v_m, bc_values=bc_values)
     lam = fluid.mobility(p)
@@ -333,7 +340,8 @@ def matrix_mass_flux(ops: FlowOperators, fluid: Fluid, p, v_m, p_f, *, bc_values
     return F + ops.mortar_to_matrix @ interface_mass_flux(ops, fluid, v_m, p, p_f)
 
 
-def fracture_mass_flux(ops: FlowOperators, fluid: Fluid, p_f, transmissivity, *, fracture_bc_values=None):
+def fracture_mass_flux(ops: FlowOperators, fluid: Fluid, p_f: AdLike, transmissivity: AdLike, *,
+                       fracture_bc_values: np.ndarray | None = None) -> AdLike:
     """Mass flux per fracture face (kg/s): upwinded (ρ/μ) times the fracture Darcy flux."""
     geom = ops.fracture
     q = fracture_darcy_flux(ops, fluid, p_f, transmissivity, fracture_bc_values=fracture_bc_values)
@@ -345,8 +353,9 @@ def fracture_mass_flux(ops: FlowOperators, fluid: Fluid, p_f, transmissivity, *,
 
 
 # ---------------------------------------------------------------------------- residuals
-def matrix_mass(ops: FlowOperators, fluid: Fluid, p, p_prev, v_m, p_f, porosity, porosity_prev, dt: float,
-                *, bc_values=None, source=None):
+def matrix_mass(ops: FlowOperators, fluid: Fluid, p: AdLike, p_prev: np.ndarray, v_m: AdLike, p_f: AdLike,
+                porosity: AdLike, porosity_prev: AdLike, dt: float, *, bc_values: np.ndarray | None = None,
+                source: np.ndarray | None = None) -> AdLike:
     """Matrix mass balance per cell (eq. (4a)), implicit Euler, kg/s:
 
     ([ρ(p) φ |K|] − [ρ(p_prev) φ_prev |K|]) / Δt + div((ρ/μ)_upw q) − h = 0,
@@ -361,8 +370,9 @@ def matrix_mass(ops: FlowOperators, fluid: Fluid, p, p_prev, v_m, p_f, porosity,
     return r if source is None else r - np.asarray(source, dtype=float)
 
 
-def fracture_mass(ops: FlowOperators, fluid: Fluid, p_f, p_f_prev, a_hydr, a_hydr_prev, v_m, p, dt: float,
-                  *, transmissivity=None, fracture_bc_values=None, source=None):
+def fracture_mass(ops: FlowOperators, fluid: Fluid, p_f: AdLike, p_f_prev: np.ndarray, a_hydr: AdLike,
+                  a_hydr_prev: AdLike, v_m: AdLike, p: AdLike, dt: float, *, transmissivity: AdLike | None = None,
+                  fracture_bc_values: np.ndarray | None = None, source: np.ndarray | None = None) -> AdLike:
     """Fracture mass balance per fracture cell (eq. (4b)), implicit Euler, kg/s:
 
     ([ρ a_hydr |cell|] − [·]_prev) / Δt + div_f((ρ/μ)_upw q_f) − Σ_sides (ρ/μ)_upw v_m − h_f = 0,
@@ -379,7 +389,8 @@ def fracture_mass(ops: FlowOperators, fluid: Fluid, p_f, p_f_prev, a_hydr, a_hyd
     return r if source is None else r - np.asarray(source, dtype=float)
 
 
-def interface_flux(ops: FlowOperators, fluid: Fluid, v_m, p, p_f, a_hydr, kappa_perp, *, bc_values=None):
+def interface_flux(ops: FlowOperators, fluid: Fluid, v_m: AdLike, p: AdLike, p_f: AdLike, a_hydr: AdLike,
+                   kappa_perp: np.ndarray | float, *, bc_values: np.ndarray | None = None) -> AdLike:
     """Interface flux law per mortar cell (eq. (4d)): v_m − |m| κ⊥ (2/a_hydr)(tr p − p_f) = 0.
 
     ``tr p`` is the wall-face pressure reconstructed by MPFA/TPFA (with ``v_m`` as Neumann
@@ -394,3 +405,219 @@ def interface_flux(ops: FlowOperators, fluid: Fluid, v_m, p, p_f, a_hydr, kappa_
     tr = matrix_pressure_trace(ops, fluid, p, v_m, bc_values=bc_values)
     dp = tr - ops.fracture_to_mortar @ p_f
     return v_m - coef * dp / (ops.fracture_to_mortar @ a_hydr)
+
+
+# ---------------------------------------------------------------------------- the effect
+class Flow(Effect):
+    """Effect ``flow``: single-phase flow in the matrix, the fractures and across the interface.
+
+    Unknowns ``p`` (matrix cells), ``p_f`` (fracture cells), ``v_m`` (interface cells); equations
+    ``matrix_mass`` (4a), ``fracture_mass`` (4b) and ``interface_flux`` (4d). The laws it calls:
+    the porosity (3c) around phi0 (3d), the hydraulic aperture (2c) of the mechanical aperture
+    (2a) (provided by ``mechanics``; without it a_mech = a_mech,0), the fracture permeability
+    (2d), the density (3e) and the mobility. Provides the quantities ``aperture_hydr`` and
+    ``porosity``; the volumetric coupling to the mechanics is ``equations/poromechanics.py``.
+    """
+
+    name = "flow"
+    order = 50
+    operators = ("mpfa", "fracture_flow")
+    unknowns = (Var("p", MATRIX, 1), Var("p_f", FRACTURE, 1), Var("v_m", INTERFACE, 1))
+    equations = (Var("matrix_mass", MATRIX, 1), Var("fracture_mass", FRACTURE, 1),
+                 Var("interface_flux", INTERFACE, 1))
+    summary = "p, p_f, v_m: mass balances (4a), (4b), interface law (4d); MPFA/TPFA"
+
+    def default(self, switches, has_fractures) -> bool:
+        return True
+
+    def setup(self, model) -> None:
+        from .loads import flow_bc, fracture_boundary_pressure
+
+        sc, mdg = model.scene, model.mdg
+        model.fluid = Fluid(density_ref=sc.fluid.density,
+                            compressibility=model.config.get("fluid_compressibility", 0.0), pressure_ref=0.0,
+                            viscosity=sc.fluid.viscosity, density_law=model.laws.density,
+                            mobility_law=model.laws.mobility)
+        model.flow_bc = flow_bc(sc, mdg)
+        model.operators["flow"] = build_flow_operators(
+            mdg, model.rock.permeability, model.flow_bc, method=sc.solver.discretization,
+            gravity=model.config.get("gravity", np.zeros(2)),
+            gravity_form="potential" if model.fluid.exponential else "cell",
+            fracture_dirichlet="matching", fracture_bc_values=None)
+        nodes = model.operators["flow"].fracture.dirichlet_nodes
+        model.fracture_bc = fracture_boundary_pressure(sc, mdg, nodes) if nodes.size else np.zeros(0)
+        self.attach(model)
+
+    def attach(self, model) -> None:
+        """Register the flow's quantities in ``model`` once ``model.operators["flow"]``,
+        ``model.fluid``, ``model.flow_bc`` and ``model.fracture_bc`` are set (``setup`` does this
+        from the scene; a model on given operators sets them itself): ``aperture_hydr`` (and
+        ``aperture_mech`` = a_mech,0 when no mechanics provides it) and ``porosity``."""
+        if model.has_fractures:
+            if not model.providers.get("aperture_mech"):  # no mechanics: a_mech = a_mech,0
+                model.providers.provide("aperture_mech", _aperture_mech_fixed, self.name)
+            model.providers.provide("aperture_hydr", _aperture_hydr, self.name)
+        model.providers.provide("porosity", _porosity, self.name)
+
+    def residual(self, ev: Evaluation) -> None:
+        m, p, X, Xp = ev.model, ev.params, ev.X, ev.Xp
+        fops, fl = m.operators["flow"], m.fluid
+        vm = X["v_m"] if "v_m" in X else AdArray(np.zeros(0))
+        pf_ = X["p_f"] if "p_f" in X else AdArray(np.zeros(0))
+        held = p.held_pressure or {}
+        if p.decouple_flow:  # first guess (paper Remark 5): the pressures are held (p = p0 by default)
+            ev.add("matrix_mass", (X["p"] - held["p"]) if "p" in held else ev.v["p"] + 0.0)
+        else:
+            phi, phi_prev = ev.quantity("porosity")
+            ev.add("matrix_mass", matrix_mass(fops, fl, X["p"], Xp["p"], vm, pf_, phi, phi_prev, ev.dt,
+                                              bc_values=m.flow_bc.values, source=p.matrix_source))
+        if not m.has_fractures:
+            return
+        a, a_prev = ev.quantity("aperture_hydr")
+        if p.decouple_flow:
+            ev.add("fracture_mass", (X["p_f"] - held["p_f"]) if "p_f" in held else ev.v["p_f"] + 0.0)
+        else:
+            T = self.transmissivity(ev)
+            ev.add("fracture_mass", fracture_mass(fops, fl, X["p_f"], Xp["p_f"], a, a_prev, vm, X["p"], ev.dt,
+                                                  transmissivity=T, fracture_bc_values=m.fracture_bc,
+                                                  source=p.fracture_source))
+        ev.add("interface_flux", interface_flux(fops, fl, vm, X["p"], X["p_f"], a, p.normal_permeability,
+                                                bc_values=m.flow_bc.values))
+
+    def transmissivity(self, ev: Evaluation):
+        """a_hydr kappa_f per fracture cell (eq. (4b)), kappa_f by the scene's permeability law (2d)."""
+        a = ev.quantity("aperture_hydr")[0]
+        return a * ev.model.laws.permeability(a, permeability=ev.params.permeability)
+
+    def fields(self, model, ev: Evaluation, out: dict[str, np.ndarray]) -> None:
+        out["pressure"] = ev.X["p"].val.copy()
+        out["porosity"] = np.asarray(_val(ev.quantity("porosity")[0]))
+        if model.has_fractures:
+            out["fracture_pressure"] = ev.X["p_f"].val.copy()
+            a = ev.quantity("aperture_hydr")[0]
+            out["aperture_hydr"] = np.asarray(_val(a)).copy()
+            out["fracture_permeability"] = np.asarray(_val(model.laws.permeability(
+                a, permeability=ev.params.permeability))) * np.ones(model.mdg.fracture.num_cells)
+            if "aperture_mech" not in out:
+                out["aperture_mech"] = np.asarray(_val(ev.quantity("aperture_mech")[0])).copy()
+
+    def scales(self, model) -> dict[str, np.ndarray | float]:
+        """p, p_f by 1/t_char; v_m by its value for a t_char pressure drop over a_res/2 (the
+        parameters may be per fracture cell: mapped to the interface cells)."""
+        p, itf = model.params, model.mdg.interface
+
+        def on_interface(v):
+            v = np.asarray(v, dtype=float)
+            return v[itf.fracture_cell] if v.ndim else v
+
+        k, a = on_interface(p.normal_permeability), on_interface(p.residual_aperture)
+        return {"p": 1.0 / p.t_char, "p_f": 1.0 / p.t_char,
+                "v_m": 1.0 / (itf.cell_volumes * k * 2.0 / a * p.t_char)}
+
+    def reference_guess(self, model) -> dict[str, np.ndarray]:
+        return self.hydrostatic_state(model)
+
+    # ---------------------------------------------------------------- services of the flow
+    def hydrostatic_state(self, model) -> dict[str, np.ndarray]:
+        """Hydrostatic pressures in the matrix and fractures (for first guesses)."""
+        from .loads import hydrostatic
+
+        out = {"p": hydrostatic(model.scene, model.mdg.matrix.cell_centers)}
+        if model.has_fractures:
+            out["p_f"] = hydrostatic(model.scene, model.mdg.fracture.cell_centers)
+        return out
+
+    def step_limit(self, model, ref, d: np.ndarray):
+        """Line-search constraint (scaled unknowns y = D dx): the largest step in (0, 1] keeping
+        every pressure where the density law exp(c_f (p - p_ref)) is valid, |c_f (p - p_ref)| <= 10
+        (22 GPa for water), and changing it by at most 1/c_f per iteration; None if incompressible."""
+        if model.fluid.compressibility == 0.0:
+            return None
+        cf, pref = model.fluid.compressibility, model.fluid.pressure_ref
+        U = model.unknowns
+        names = [k for k in ("p", "p_f") if k in U.names]
+        idx = np.concatenate([np.arange(U.slice(k).start, U.slice(k).stop) for k in names])
+        p0 = np.concatenate([ref.get(k, U.size(k)) for k in names])
+        lim = 10.0 / cf
+
+        def limit(y: np.ndarray, dy: np.ndarray) -> float:
+            p = p0 + y[idx] / d[idx]
+            dp = dy[idx] / d[idx]
+            step = 1.0
+            big = np.abs(dp) > 1.0 / cf
+            if np.any(big):
+                step = min(step, float(np.min(1.0 / (cf * np.abs(dp[big])))))
+            end = p + step * dp - pref
+            out = np.abs(end) > lim
+            if np.any(out):  # largest s with |p - p_ref + s dp| <= lim where the iterate is inside
+                room = np.where(dp[out] > 0, lim - (p[out] - pref), -lim - (p[out] - pref)) / dp[out]
+                step = min(step, float(np.min(np.clip(room, 0.0, 1.0))))
+            return step
+
+        return limit
+
+    def injection(self, model, params, injection: dict):
+        """Parameters with a point source (kg/s) in the nearest fracture cell (or matrix cell)."""
+        rate = float(injection.get("rate", 1e-3))
+        fr, g = model.mdg.fracture, model.mdg.matrix
+        cell = injection.get("fracture_cell")
+        point = injection.get("point")
+        if model.has_fractures and (cell is not None or point is not None):
+            if cell is None:
+                cell = int(np.argmin(np.linalg.norm(fr.cell_centers - np.asarray(point), axis=1)))
+            if not 0 <= int(cell) < fr.num_cells:
+                raise InputError(f"simulation.injection.fracture_cell = {cell} is not a fracture cell "
+                                 f"(0..{fr.num_cells - 1})")
+            src = np.zeros(fr.num_cells)
+            src[int(cell)] = rate
+            return replace(params, fracture_source=src), ("fracture", int(cell))
+        where = np.asarray(point if point is not None else g.cell_centers[0])
+        c = int(np.argmin(np.linalg.norm(g.cell_centers - where, axis=1)))
+        src = np.zeros(g.num_cells)
+        src[c] = rate
+        return replace(params, matrix_source=src), ("matrix", c)
+
+    def darcy_flux(self, model, X: dict[str, np.ndarray]) -> np.ndarray:
+        """Matrix Darcy flux per face without the mobility 1/mu (see ``Model.darcy_flux``)."""
+        vm = X.get("v_m", np.zeros(0))
+        q = matrix_darcy_flux(model.operators["flow"], model.fluid, AdArray(X["p"]), AdArray(vm),
+                              bc_values=model.flow_bc.values)
+        return q.val if isinstance(q, AdArray) else q
+
+
+def _val(x):
+    return x.val if isinstance(x, AdArray) else x
+
+
+def _aperture_mech_fixed(ev: Evaluation):
+    """Without mechanics the aperture stays at its reference value: a_mech = a_mech,0 (2a)."""
+    n = ev.model.mdg.fracture.num_cells
+    a = ev.model.laws.aperture_mech(np.zeros(n), a_mech0=ev.params.reference_aperture) * np.ones(n)
+    return a, a
+
+
+def _aperture_hydr(ev: Evaluation):
+    """a_hydr (law (2c)) of a_mech, now and at the previous step."""
+    laws, p = ev.model.laws, ev.params
+    a, a_prev = ev.quantity("aperture_mech")
+    return laws.aperture_hydr(a, a_res=p.residual_aperture), np.asarray(
+        _val(laws.aperture_hydr(a_prev, a_res=p.residual_aperture)))
+
+
+def _porosity(ev: Evaluation):
+    """phi (law (3c)) around phi0 (law (3d)) now and at the previous step; the volumetric terms
+    come from the poromechanics coupling when the mechanics is on (else zero)."""
+    m, p = ev.model, ev.params
+    phi0 = m.reference_porosity(ev.ref, p)
+    vol = m.mdg.matrix.cell_volumes
+    if ev.has("volumetric"):
+        vn, vp, cn, cp, minv = ev.quantity("volumetric")
+    else:
+        vn = vp = cn = cp = 0.0
+        minv = 0.0
+    now = m.laws.porosity(vn, phi0=phi0, dp=ev.v["p"], biot_modulus_inv=minv, volumes=vol, consistency=cn)
+    prev = m.laws.porosity(vp, phi0=phi0, dp=ev.prev["p"], biot_modulus_inv=minv, volumes=vol, consistency=cp)
+    return now, prev
+
+
+FLOW = _register_builtin(Flow())

@@ -110,3 +110,26 @@ def flow_bc(scene: Scene, mdg: MixedDimensionalGrid) -> ScalarBC:
     walls = mdg.face_side == FRACTURE_WALL
     neumann = g.boundary_faces & ~dirichlet
     return ScalarBC(dirichlet=dirichlet & ~walls, values=values, neumann=neumann)
+
+
+def fracture_boundary_pressure(scene: Scene, mdg: MixedDimensionalGrid, nodes: np.ndarray) -> np.ndarray:
+    """Dirichlet pressure of fracture ends on the outer boundary: the flow condition of the side
+    each end lies on (``{ pressure = p }``: p; ``"pressure"``: hydrostatic at the end), as the
+    matrix faces of that side get it. An end in a corner takes the first Dirichlet side in
+    left, right, bottom, top order."""
+    pts = mdg.fracture.nodes[np.asarray(nodes, dtype=int)].reshape(-1, 2)
+    out = hydrostatic(scene, pts)
+    x0, y0, x1, y1 = mdg.box
+    tol = 1e-9 * max(x1 - x0, y1 - y0)
+    on = {"left": np.abs(pts[:, 0] - x0) <= tol, "right": np.abs(pts[:, 0] - x1) <= tol,
+          "bottom": np.abs(pts[:, 1] - y0) <= tol, "top": np.abs(pts[:, 1] - y1) <= tol}
+    done = np.zeros(pts.shape[0], dtype=bool)
+    for side in SIDE_NAMES:
+        k = scene.boundary.side(side).flow
+        if k.kind != "pressure":
+            continue
+        m = on[side] & ~done
+        if k.value is not None:
+            out[m] = k.value
+        done |= m
+    return out

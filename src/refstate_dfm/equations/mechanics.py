@@ -24,12 +24,14 @@ from ..ad import AdArray
 from ..discretization.mechanics_bc import VectorBC, normal_tangent_basis
 from ..discretization.mpsa import MechanicsDiscretization, mpsa
 from ..discretization.stiffness import Stiffness
+from ..errors import InputError
 from ..grids.mdgrid import FRACTURE_WALL, SIDE_NAMES, MixedDimensionalGrid
+from .effects import GLOBAL, INTERFACE, MATRIX, Effect, Evaluation, Var, _register_builtin
 
 MECHANICS_BC_TYPES = ("traction", "rollers", "fixed")
 
 
-class MechanicsSetupError(ValueError):
+class MechanicsSetupError(InputError):
     """The mechanics problem is ill-posed as set up (names the side, block or face)."""
 
 
@@ -82,7 +84,8 @@ def build_mechanics_operators(mdg: MixedDimensionalGrid, stiffness: Stiffness, b
     disc = disc if disc is not None else mpsa(g, stiffness, bc)
     rot = fr.rotations()  # (Nfc, 2, 2) rows t, n
     nm = itf.num_cells
-    blocks = -itf.side[:, None, None] * itf.cell_volumes[:, None, None] * np.transpose(rot[itf.fracture_cell], (0, 2, 1))
+    blocks = (-itf.side[:, None, None] * itf.cell_volumes[:, None, None]
+              * np.transpose(rot[itf.fracture_cell], (0, 2, 1)))
     rows = 2 * np.arange(nm)[:, None, None] + np.arange(2)[None, :, None]
     cols = 2 * itf.fracture_cell[:, None, None] + np.arange(2)[None, None, :]
     rows, cols = np.broadcast_arrays(rows, cols)
@@ -108,7 +111,8 @@ def rigid_mode_constraints(mdg: MixedDimensionalGrid, bc: VectorBC, tol: float =
     null space of that matrix are unconstrained (all three under traction on every side). Each
     free mode gets one constraint ``r(x_a) . u_a + r(x_b) . u_b = 0`` on two *anchor* cells: the
     cells nearest to the bottom-left and bottom-right corners of the box, far from the
-    fractures of a typical scene (the rotation is taken about the anchors' midpoint). The constraints enter the momentum balance with Lagrange
+    fractures of a typical scene (the rotation is taken about the anchors' midpoint). The
+    constraints enter the momentum balance with Lagrange
     multipliers (the reactions at the anchors). Under balanced loads the translation reactions
     vanish to round-off and the rotation reaction is the small discrete torque imbalance of
     MPSA-W's weak symmetry. Anchoring at two cells keeps the Jacobian sparse: constraints on
@@ -172,38 +176,6 @@ def reject_floating_blocks(mdg: MixedDimensionalGrid) -> None:
             "(contact is off): they float; switch contact on or remove the enclosing fractures")
 
 
-def face_tractions(ops: MechanicsOperators, u: AdArray, u_m: AdArray, bc_values: np.ndarray,
-                   pressure_force: AdArray | None = None) -> AdArray:
-    """T = S u + B (g + Pi u_m) (+ the Biot pressure force), 2Nf rows (N/m)."""
-    t = ops.disc.stress @ u + ops.disc.bound_stress @ (ops.mortar_to_faces @ u_m + bc_values)
-    return t if pressure_force is None else t + pressure_force
-
-
-def momentum_balance(ops: MechanicsOperators, traction: AdArray, body_force: np.ndarray | AdArray | None,
-                     t_char: float, multipliers: AdArray | None = None) -> AdArray:
-    """div T + b |K| (+ C^T mu) = 0 per cell and component (eq. (4e)), nondimensional.
-
-    ``body_force`` is the cell-integrated force (2Nc,) in N/m (e.g. rho_b g |K|).
-    """
-    r = ops.div @ traction
-    if body_force is not None:
-        r = r + body_force
-    if multipliers is not None:
-        r = r + ops.rigid.T.tocsr() @ multipliers * t_char
-    return r.scale(ops.momentum_scale / t_char)
-
-
-def interface_force_balance(ops: MechanicsOperators, traction: AdArray, lam: AdArray | None,
-                            t_char: float, p_f: AdArray | np.ndarray | None = None) -> AdArray:
-    """T_wall + s|m| t_char R^T lambda - s|m| p_f n = 0 per interface cell (eq. (4f))."""
-    r = ops.wall_traction @ traction
-    if lam is not None:
-        r = r - ops.contact_to_mortar @ lam * t_char
-    if p_f is not None:
-        r = r + ops.pressure_to_mortar @ p_f
-    return r.scale(ops.force_scale / t_char)
-
-
 def rigid_constraints(ops: MechanicsOperators, u: AdArray) -> AdArray:
     """C u = 0: the free rigid modes of the cell displacements vanish (scaled per metre)."""
     return ops.rigid @ u
@@ -222,53 +194,45 @@ def traction_load(mdg: MixedDimensionalGrid, stress: np.ndarray, faces: np.ndarr
 
 
 __all__ = ["MechanicsOperators", "MechanicsSetupError", "build_mechanics_operators", "mechanics_bc",
-           "rigid_mode_constraints", "floating_blocks", "reject_floating_blocks", "face_tractions", "momentum_balance",
-           "interface_force_balance", "rigid_constraints", "traction_load", "normal_tangent_basis"]
+           "rigid_mode_constraints", "floating_blocks", "reject_floating_blocks", "rigid_constraints",
+           "traction_load", "normal_tangent_basis", "BalanceOperators", "build_balance_operators", "Mechanics",
+           "MECHANICS"]
 
 
 @dataclass(frozen=True, eq=False)
-class LinearBalance:
-    """The momentum and force-balance rows as precomputed products (computed once per grid).
+class BalanceOperators:
+    """The elastic part of the momentum and wall force-balance rows, precomputed once per grid.
 
-    ``momentum = Ms [div (S u + B (g + Pi u_m) + G p) + b] / t_char + Ms C^T mu`` and
-    ``force_balance = Fs [W (S u + B (g + Pi u_m) + G p) + P p_f] / t_char - Fs L lambda``, with
-    ``Ms``/``Fs`` the nondimensionalizing row scales, lambda and the rigid-mode multipliers mu in
-    units of t_char. Precomputing ``div S``, ``div B Pi``, ``W S`` ... avoids a sparse
-    matrix-matrix product per residual evaluation: the linear blocks are constant, only the
-    nonlinear rows are re-evaluated (the same equations as :func:`momentum_balance` and
-    :func:`interface_force_balance`, which the tests compare).
+    ``momentum = Ms [div (S u + B (g + Pi u_m))] / t_char + Ms C^T mu`` and
+    ``force_balance = Fs [W (S u + B (g + Pi u_m))] / t_char`` (eqs. (4e), (4f)), with ``Ms`` /
+    ``Fs`` the nondimensionalizing row scales and the rigid-mode multipliers mu in t_char units.
+    Precomputed products (``div S``, ``div B Pi``, ``W S``, ...) avoid sparse matrix-matrix
+    products per residual evaluation. The other terms of these rows belong to the effects that
+    cause them: the contact traction (``equations/contact.py``), the Biot pressure force
+    (``equations/poromechanics.py``), the fracture pressure on the walls
+    (``equations/wall_pressure.py``) and the weight (``equations/gravity.py``); each is added
+    in the same row scaling (``row_scale``: momentum ``Ms``, force balance ``Fs``).
     """
 
-    physical: tuple[dict[str, sps.csr_matrix], dict[str, sps.csr_matrix]]  # (momentum, force)
-    scaled: tuple[dict[str, sps.csr_matrix], dict[str, sps.csr_matrix]]  # blocks of t_char units
-    bc: tuple[sps.csr_matrix, sps.csr_matrix]
-    momentum_scale: np.ndarray
+    momentum: dict[str, sps.csr_matrix]  # "u", "u_m": physical units (divide by t_char)
+    force: dict[str, sps.csr_matrix]
+    momentum_bc: sps.csr_matrix
+    force_bc: sps.csr_matrix
+    momentum_rigid: sps.csr_matrix | None  # already in t_char units
+    momentum_scale: sps.dia_matrix  # Ms
+    force_scale: sps.dia_matrix  # Fs
+    div: sps.csr_matrix  # (2Nc x 2Nf)
+    wall_traction: sps.csr_matrix  # (2Nm x 2Nf)
 
-    def evaluate(self, x: dict[str, AdArray], bc_values: np.ndarray, body_force: np.ndarray | None,
-                 t_char: float) -> tuple[AdArray, AdArray]:
-        """(momentum, force_balance) for the variables present in ``x`` (total values)."""
-        out = []
-        for k in (0, 1):
-            r = _sum_products(self.physical[k], x) + self.bc[k] @ bc_values
-            if k == 0 and body_force is not None:
-                r = r + self.momentum_scale * body_force
-            r = r.scale(1.0 / t_char)
-            nd = _sum_products(self.scaled[k], x)
-            out.append(r if nd is None else r + nd)
-        return out[0], out[1]
+    def rows(self, face_op: sps.spmatrix) -> tuple[sps.csr_matrix, sps.csr_matrix]:
+        """(``Ms div op``, ``Fs W op``): the momentum and force-balance rows of a face-traction
+        operator ``op`` (e.g. the Biot pressure force), in this balance's row scaling."""
+        return ((self.momentum_scale @ self.div @ face_op).tocsr(),
+                (self.force_scale @ self.wall_traction @ face_op).tocsr())
 
 
-def _sum_products(ops: dict[str, sps.csr_matrix], x: dict[str, AdArray]) -> AdArray | None:
-    out = None
-    for name, op in ops.items():
-        if name in x:
-            term = op @ x[name]
-            out = term if out is None else out + term
-    return out
-
-
-def build_linear_balance(ops: MechanicsOperators, grad_p: sps.csr_matrix | None = None) -> LinearBalance:
-    """Precompute the products of :class:`LinearBalance` (``grad_p``: Biot pressure force)."""
+def build_balance_operators(ops: MechanicsOperators) -> BalanceOperators:
+    """Precompute :class:`BalanceOperators` of the mechanics operators ``ops``."""
     d = ops.disc
     ms = sps.diags(ops.momentum_scale)
     fs = sps.diags(ops.force_scale)
@@ -276,12 +240,144 @@ def build_linear_balance(ops: MechanicsOperators, grad_p: sps.csr_matrix | None 
     w_b = (ops.wall_traction @ d.bound_stress).tocsr()
     mom = {"u": (ms @ ops.div @ d.stress).tocsr(), "u_m": (ms @ div_b @ ops.mortar_to_faces).tocsr()}
     force = {"u": (fs @ ops.wall_traction @ d.stress).tocsr(),
-             "u_m": (fs @ w_b @ ops.mortar_to_faces).tocsr(),
-             "p_f": (fs @ ops.pressure_to_mortar).tocsr()}
-    if grad_p is not None:
-        mom["p"] = (ms @ ops.div @ grad_p).tocsr()
-        force["p"] = (fs @ ops.wall_traction @ grad_p).tocsr()
-    mom_nd = {} if ops.rigid is None else {"rigid": (ms @ ops.rigid.T).tocsr()}
-    force_nd = {"lambda": (-(fs @ ops.contact_to_mortar)).tocsr()}
-    return LinearBalance(physical=(mom, force), scaled=(mom_nd, force_nd),
-                         bc=((ms @ div_b).tocsr(), (fs @ w_b).tocsr()), momentum_scale=ops.momentum_scale)
+             "u_m": (fs @ w_b @ ops.mortar_to_faces).tocsr()}
+    rigid = None if ops.rigid is None else (ms @ ops.rigid.T).tocsr()
+    return BalanceOperators(momentum=mom, force=force, momentum_bc=(ms @ div_b).tocsr(), force_bc=(fs @ w_b).tocsr(),
+                            momentum_rigid=rigid, momentum_scale=ms, force_scale=fs, div=ops.div,
+                            wall_traction=ops.wall_traction)
+
+
+def _linear(blocks: dict[str, sps.csr_matrix], x: dict) -> AdArray:
+    out = None
+    for name, op in blocks.items():
+        if name in x:
+            term = op @ x[name]
+            out = term if out is None else out + term
+    return out
+
+
+# ---------------------------------------------------------------------------- the effect
+class Mechanics(Effect):
+    """Effect ``mechanics``: linear elasticity on the split grid (MPSA-W), eqs. (4e)–(4f).
+
+    Unknowns ``u`` (matrix cells), ``u_m`` (interface cells, global frame) and, where the outer
+    boundary leaves rigid modes free, the multipliers ``rigid``; equations ``momentum``,
+    ``force_balance`` and ``rigid``. Provides the quantities ``jump`` ([u - u0] in the local
+    frame, now and at the previous step) and ``aperture_mech`` (law (2a)) to the other effects.
+    """
+
+    name = "mechanics"
+    order = 10
+    operators = ("mpsa",)
+    unknowns = (Var("u", MATRIX, 2), Var("u_m", INTERFACE, 2), Var("rigid", GLOBAL, 1))
+    equations = (Var("momentum", MATRIX, 2), Var("force_balance", INTERFACE, 2), Var("rigid", GLOBAL, 1))
+    summary = "u, u_m: momentum balance (4e) and wall force balance (4f), MPSA-W"
+
+    def default(self, switches, has_fractures) -> bool:
+        return True
+
+    def setup(self, model) -> None:
+        from ..discretization.stiffness import isotropic_stiffness
+        from .loads import mechanics_loads
+
+        mdg, g = model.mdg, model.mdg.matrix
+        model.mech_loads = mechanics_loads(model.scene, mdg)
+        stiff = isotropic_stiffness(model.rock.shear_modulus, model.rock.lame_lambda, g.num_cells)
+        model.config["stiffness"] = stiff
+        disc = model.config.get("mechanics_discretization")  # a coupling may discretize it (Biot)
+        disc = disc(g, stiff, model.mech_loads.bc) if disc is not None else mpsa(g, stiff, model.mech_loads.bc)
+        if model.has_fractures and "contact" not in model.effects:
+            reject_floating_blocks(mdg)  # traction-free fractures cannot hold a cut-out block
+        self.attach(model, build_mechanics_operators(mdg, stiff, model.mech_loads.bc, disc=disc))
+
+    def attach(self, model, ops: MechanicsOperators) -> None:
+        """Install discretized mechanics operators ``ops`` in ``model``: the balance rows, the
+        fracture selectors and the quantities ``jump`` and ``aperture_mech`` (also used by
+        :class:`~refstate_dfm.equations.contact_mechanics.ContactMechanics`)."""
+        mdg = ops.mdg
+        model.operators["mechanics"] = ops
+        model.operators["balance"] = build_balance_operators(ops)
+        if mdg.fracture.num_cells:
+            nfc = mdg.fracture.num_cells
+            model.config["t_sel"], model.config["n_sel"] = _selector(nfc, 0), _selector(nfc, 1)
+            model.providers.provide("jump", _jump, self.name)
+            model.providers.provide("aperture_mech", _aperture_mech, self.name)
+        model.contribute("cell_stress", _cell_stress, self.name)
+
+    def counts(self, model) -> dict[str, int]:
+        return {"rigid": model.operators["mechanics"].num_rigid}
+
+    def residual(self, ev: Evaluation) -> None:
+        p, X = ev.params, ev.X
+        bal: BalanceOperators = ev.model.operators["balance"]
+        bcv = ev.model.mech_loads.values
+        if p.load_factor != 1.0:  # load ramping (initializer): the boundary data are scaled
+            bcv = bcv * p.load_factor
+        inv_t = 1.0 / p.t_char
+        mom = (_linear(bal.momentum, X) + bal.momentum_bc @ bcv).scale(inv_t)
+        if "rigid" in X:
+            # the rigid-mode multipliers are part of the state (the reaction to the discrete torque
+            # imbalance of MPSA-W's weak symmetry); the constraints act on the increments
+            mom = mom + bal.momentum_rigid @ X["rigid"]
+            ev.add("rigid", rigid_constraints(ev.model.operators["mechanics"], ev.v["u"]))
+        ev.add("momentum", mom)
+        if "u_m" in X:
+            ev.add("force_balance", (_linear(bal.force, X) + bal.force_bc @ bcv).scale(inv_t))
+
+    def fields(self, model, ev: Evaluation, out: dict[str, np.ndarray]) -> None:
+        g = model.mdg.matrix
+        X0 = {k: ev.ref.get(k, model.unknowns.size(k)) for k in model.unknowns.names}
+        sigma0 = model.total("cell_stress", X0, True)
+        d_strain = model.total("cell_stress", {"u": ev.v["u"].val, "u_m": _val(ev.v.get("u_m"))}, False,
+                               only=self.name)
+        dp = ev.v["p"].val if "p" in ev.v else np.zeros(g.num_cells)
+        d_press = (model.total("cell_stress", {"p": dp}, False, only="poromechanics").reshape(-1, 3)
+                   if "poromechanics" in model.couplings else None)
+        alpha = model.scene.rock.biot_alpha if "poromechanics" in model.couplings else 0.0
+        out["displacement"] = ev.X["u"].val.reshape(-1, 2).copy()
+        out["stress"] = np.asarray(model.laws.stress(d_strain.reshape(-1, 3), sigma0=sigma0.reshape(-1, 3),
+                                                     alpha=alpha, dp=dp, pressure_stress=d_press))
+        if model.has_fractures:
+            ops = model.operators["mechanics"]
+            out["jump"] = (ops.jump @ ev.X["u_m"].val).reshape(-1, 2)
+            out["aperture_mech"] = np.asarray(ev.quantity("aperture_mech")[0].val)
+
+    def scales(self, model) -> dict[str, np.ndarray | float]:
+        return {"u": model.params.c, "u_m": model.params.c, "rigid": 1.0}
+
+
+def _val(x):
+    return None if x is None else x.val
+
+
+def _cell_stress(model, X: dict[str, np.ndarray], with_bc: bool) -> np.ndarray:
+    """Cell stress (3Nc,) of the mechanics part R (S u + B (g + Pi u_m)) (eq. (3a), discrete)."""
+    ops = model.operators["mechanics"]
+    u_m = X.get("u_m")
+    face = ops.mortar_to_faces @ u_m if u_m is not None and u_m.size else np.zeros(ops.disc.stress_cell_bound.shape[1])
+    if with_bc:
+        face = face + model.mech_loads.values
+    return ops.disc.stress_cell @ X["u"] + ops.disc.stress_cell_bound @ face
+
+
+def _jump(ev: Evaluation):
+    """[u - u0] and [u - u0]_prev per fracture cell, local frame (interleaved t, n)."""
+    jump = ev.model.operators["mechanics"].jump
+    return jump @ ev.v["u_m"], jump @ ev.prev["u_m"]
+
+
+def _aperture_mech(ev: Evaluation):
+    """a_mech (law (2a)) now and at the previous step, from the normal jump increments."""
+    m = ev.model
+    n_sel = m.config["n_sel"]
+    jump, jump_prev = ev.quantity("jump")
+    a0 = ev.params.reference_aperture
+    return (m.laws.aperture_mech(n_sel @ jump, a_mech0=a0), m.laws.aperture_mech(n_sel @ jump_prev, a_mech0=a0))
+
+
+def _selector(n: int, k: int) -> sps.csr_matrix:
+    """Picks component ``k`` of interleaved 2-vectors (n x 2n)."""
+    return sps.csr_matrix((np.ones(n), (np.arange(n), 2 * np.arange(n) + k)), shape=(n, 2 * n))
+
+
+MECHANICS = _register_builtin(Mechanics())

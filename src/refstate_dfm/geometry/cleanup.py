@@ -82,7 +82,7 @@ class Network:
             object.__setattr__(self, name, arr)
 
     @classmethod
-    def empty(cls) -> "Network":
+    def empty(cls) -> Network:
         """The network without fractures."""
         return cls(np.zeros((0, 2)), np.zeros((0, 2), dtype=np.int64), np.zeros(0, dtype=np.int64))
 
@@ -606,7 +606,7 @@ def clean_network(
     P, inv = np.unique(seg.reshape(-1, 2), axis=0, return_inverse=True)
     E = inv.reshape(-1, 2).astype(np.int64)
     kind = np.full(P.shape[0], _ORIGINAL)
-    for iteration in range(1, _MAX_ITERATIONS + 1):
+    for iteration in range(1, _MAX_ITERATIONS + 1):  # noqa: B007 - the count is read after the loop
         changes = 0
         if bx is not None:
             P, n = _snap_to_box(P, bx, tol)

@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from ..errors import InputError
 from .cleanup import Network
 from .network import box_array
 
@@ -44,8 +45,12 @@ ALGORITHMS: dict[str, int] = {
 _ZERO_AREA = 1e-12  # a triangle is degenerate when 2*area < this * (longest edge)^2
 
 
-class MeshError(RuntimeError):
-    """Meshing failed, or a mesh does not conform to its fracture network."""
+class MeshError(InputError, RuntimeError):
+    """Meshing failed, or a mesh does not conform to its fracture network.
+
+    An input error: what gmsh cannot mesh, or meshes wrongly, is a geometry that has to change
+    (sizes, a network too fine for its tolerance), so the command line exits with code 2. It is
+    also a ``RuntimeError``, as it was before :mod:`refstate_dfm.errors` existed."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -327,8 +332,9 @@ def mesh_network(
     """Mesh ``box`` with the cleaned ``network`` embedded; return a verified :class:`TriMesh`.
 
     ``h_fracture`` is the size along and near fractures (up to a distance ``h_fracture``),
-    ``h_far`` far from them; in between the size grows by ``size_gradient`` per unit distance. ``algorithm`` is a name in
-    :data:`ALGORITHMS` or a gmsh ``Mesh.Algorithm`` code. ``quiet`` keeps gmsh silent.
+    ``h_far`` far from them; in between the size grows by ``size_gradient`` per unit distance.
+    ``algorithm`` is a name in :data:`ALGORITHMS` or a gmsh ``Mesh.Algorithm`` code. ``quiet``
+    keeps gmsh silent.
     Raises :class:`MeshError` if the input is invalid, gmsh fails or the mesh does not verify.
     """
     bx = box_array(box)
@@ -474,7 +480,8 @@ def _assemble(
         raise MeshError(f"mesh node of network point {k} moved to {points[k].tolist()}")
     tri = renum(tri_tags)
     p = points[tri]
-    signed = (p[:, 1, 0] - p[:, 0, 0]) * (p[:, 2, 1] - p[:, 0, 1]) - (p[:, 1, 1] - p[:, 0, 1]) * (p[:, 2, 0] - p[:, 0, 0])
+    signed = ((p[:, 1, 0] - p[:, 0, 0]) * (p[:, 2, 1] - p[:, 0, 1])
+              - (p[:, 1, 1] - p[:, 0, 1]) * (p[:, 2, 0] - p[:, 0, 0]))
     if np.sum(signed < 0) > np.sum(signed > 0):  # gmsh's surface normal is -z: flip all
         tri = tri[:, [0, 2, 1]]
 

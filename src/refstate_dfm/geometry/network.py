@@ -20,12 +20,14 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import InputError
+
 __all__ = ["NetworkError", "read_network_csv", "segments_array", "box_array"]
 
 _BOX_COMMENT = re.compile(r"\b(box|domain)\b", re.IGNORECASE)
 
 
-class NetworkError(ValueError):
+class NetworkError(InputError):
     """A fracture network (file, segment list or cleaned network) is malformed."""
 
 

@@ -18,8 +18,10 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sps
 
+from ..errors import InputError
 
-class GridError(ValueError):
+
+class GridError(InputError):
     """A grid cannot be built from the given cells (degenerate or non-manifold input)."""
 
 
@@ -68,7 +70,7 @@ class Grid:
         cell_nodes: np.ndarray,
         unpaired: np.ndarray | None = None,
         min_area: float = 0.0,
-    ) -> "Grid":
+    ) -> Grid:
         """Build the grid of triangles ``cell_nodes`` over ``nodes``.
 
         Clockwise triangles are reoriented. ``unpaired`` (Nc, 3) bool marks half-edges (edge j

@@ -100,7 +100,7 @@ class FractureGrid:
         return np.column_stack([nodes, ends[ptr[nodes]]]).reshape(-1, 3)
 
     @cached_property
-    def intersections(self) -> "Intersections":
+    def intersections(self) -> Intersections:
         ptr, ends = self.node_cells
         nodes = np.flatnonzero(self.node_degree >= 3)
         counts = self.node_degree[nodes]

@@ -19,7 +19,8 @@ def rectangle_triangles(
     """Triangulate an ``nx`` x ``ny`` lattice of ``box`` (xmin, ymin, xmax, ymax).
 
     ``pattern`` "alternating" flips the diagonal in a checkerboard, "right" splits every
-    lattice cell along the same diagonal, "delaunay" triangulates the (perturbed) points. ``perturbation`` moves interior
+    lattice cell along the same diagonal, "delaunay" triangulates the (perturbed) points.
+    ``perturbation`` moves interior
     nodes by up to that fraction of the cell size (seeded, deterministic); boundary nodes slide
     only along their side.
     """

@@ -31,13 +31,53 @@ state) and solves the loaded problem to equilibrium.
 from __future__ import annotations
 
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
-from typing import Callable
+from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
 from ..constitutive.reference import ReferenceState
-from ..solvers.newton import NewtonError
+from ..equations.dofs import DofMap
+from ..errors import InputError
+from ..solvers.newton import NewtonError, NewtonResult
+
+
+@runtime_checkable
+class InitializableModel(Protocol):
+    """What the initializer needs of a model (:class:`refstate_dfm.model.Model` is one): the
+    layout, the parameters, one (pseudo) time step of the residual and the contact states."""
+
+    scene: Any
+    params: Any
+    unknowns: DofMap
+
+    @property
+    def mech(self) -> bool: ...
+
+    @property
+    def flow(self) -> bool: ...
+
+    def zero_reference(self) -> ReferenceState: ...
+
+    def reference_guess(self) -> dict[str, np.ndarray]: ...
+
+    def hydrostatic_state(self) -> dict[str, np.ndarray]: ...
+
+    def increment_scale(self) -> np.ndarray: ...
+
+    def newton_options(self) -> Any: ...
+
+    def initial_guess(self, dx_prev: np.ndarray, ref: ReferenceState) -> np.ndarray: ...
+
+    def solve_step(self, ref: ReferenceState, dt: float, dx_prev: np.ndarray | None = None,
+                   dx_guess: np.ndarray | None = None, params: Any = None, options: Any = None) -> NewtonResult: ...
+
+    def contact_states(self, dx: np.ndarray, dx_prev: np.ndarray, ref: ReferenceState,
+                       params: Any = None) -> np.ndarray | None: ...
+
+    def at_rest_residual(self, ref: ReferenceState, params: Any = None,
+                         dx: np.ndarray | None = None) -> tuple[float, float, str]: ...
 
 #: Scene keys a schedule may name, and the model parameter each one sets.
 SCHEDULABLE = {
@@ -51,7 +91,7 @@ SCHEDULABLE = {
 }
 
 
-class InitializationError(ValueError):
+class InitializationError(InputError):
     """Bad initializer input (names the key)."""
 
 
@@ -72,6 +112,8 @@ class InitIteration:
     flips: int = 0  # contact-state changes over this step's Newton iterations
     load_factor: float = 1.0  # fraction of the mechanical load applied in this step
     frozen: int = 0  # cells frozen (and verified) by Newton's cycling guard
+    increment_max: float = 0.0  # max |D dX| (the stopping rule's max norm)
+    at_rest_residual: float | None = None  # max |R G| at rest, where the stopping rule checked it
 
     def to_dict(self) -> dict:
         return {"iteration": self.iteration, "increment_norm": self.increment_norm,
@@ -79,7 +121,8 @@ class InitIteration:
                 "open": self.open, "stick": self.stick, "slip": self.slip, "changed": self.changed,
                 "seconds": self.seconds, "parameters": self.parameters, "cuts": self.cuts,
                 "time_step": self.time_step, "flips": self.flips, "load_factor": self.load_factor,
-                "frozen": self.frozen}
+                "frozen": self.frozen, "increment_max": self.increment_max,
+                "at_rest_residual": self.at_rest_residual}
 
 
 @dataclass
@@ -160,14 +203,14 @@ def check_schedule(schedule: dict[str, tuple[float, ...]]) -> None:
             raise InitializationError(f"initialization.schedule.{key}: expected a non-empty list of numbers")
 
 
-def parameters_at(model, schedule: dict[str, tuple[float, ...]], iteration: int):
+def parameters_at(model: InitializableModel, schedule: dict[str, tuple[float, ...]], iteration: int):
     """Model parameters for 1-based ``iteration``: scheduled values, the last one held."""
     p = model.params
     changes = {SCHEDULABLE[k]: float(v[min(iteration, len(v)) - 1]) for k, v in schedule.items()}
     return replace(p, **changes) if changes else p
 
 
-def initialize(model, *, method: str | None = None, tolerance: float | None = None,
+def initialize(model: InitializableModel, *, method: str | None = None, tolerance: float | None = None,
                max_iterations: int | None = None, pseudo_time_step: float | None = None,
                improved_first_guess: bool | None = None, schedule: dict | None = None,
                max_step_cuts: int | None = None, step_growth: float | None = None,
@@ -199,12 +242,13 @@ def initialize(model, *, method: str | None = None, tolerance: float | None = No
     ref = model.zero_reference()
     use_first_guess = first_guess and model.flow and model.mech
     if use_first_guess:
-        ref = ref.updated(model.hydrostatic_state())
+        ref = ref.updated(model.reference_guess())
     scale = model.increment_scale()
     history: list[InitIteration] = []
     result = InitResult(reference=ref, converged=False, stop_reason="max_iterations", history=history,
                         schedule={k: tuple(v) for k, v in sched.items()})
     prev_states = None
+    last_rest = None  # the last at-rest check that failed
     sched_len = max((len(v) for v in sched.values()), default=0)
     ctl = StepControl(dt, max_cuts, growth)
     for n in range(1, nmax + 1):
@@ -215,7 +259,10 @@ def initialize(model, *, method: str | None = None, tolerance: float | None = No
         while True:
             step_dt, load = ctl.dt, ctl.load
             try:
-                res = model.solve_step(ref, step_dt, params=replace(params, load_factor=load))
+                # after a failed at-rest check: at least one Newton step (its RMS criterion may
+                # accept a start whose largest residual entry is above the tolerance)
+                opts = None if last_rest is None else replace(model.newton_options(), min_iterations=1)
+                res = model.solve_step(ref, step_dt, params=replace(params, load_factor=load), options=opts)
                 break
             except NewtonError as e:
                 if not ctl.cut():
@@ -233,32 +280,43 @@ def initialize(model, *, method: str | None = None, tolerance: float | None = No
         norms = {k: float(np.sqrt(np.mean(v**2))) if v.size else 0.0
                  for k, v in model.unknowns.split(scale * dx).items()}
         total = float(np.sqrt(np.mean((scale * dx) ** 2))) if dx.size else 0.0
+        inc_max = float(np.abs(scale * dx).max()) if dx.size else 0.0
         counts = (0, 0, 0) if states is None else tuple(int(np.count_nonzero(states == k)) for k in range(3))
+        settled = states is None or (len(history) >= 1 and history[-1].changed == 0 and changed == 0)
+        # a cut step (dt or load) is a partial relaxation: its small increment proves nothing
+        eligible = n > sched_len and not (use_first_guess and n == 1) and ctl.full(step_dt, load)
+        candidate = eligible and total < tol and inc_max < tol and res.iterations <= 1 and settled
+        at_rest = model.at_rest_residual(ref, params) if candidate else None
         rec = InitIteration(n, total, norms, res.iterations, *counts,
                             changed=changed if states is not None else 0,
                             seconds=time.perf_counter() - t0,
                             parameters={k: float(getattr(params, SCHEDULABLE[k])) for k in sched},
-                            cuts=cuts, time_step=step_dt, flips=res.flips, load_factor=load, frozen=res.frozen)
+                            cuts=cuts, time_step=step_dt, flips=res.flips, load_factor=load, frozen=res.frozen,
+                            increment_max=inc_max, at_rest_residual=None if at_rest is None else at_rest[0])
         history.append(rec)
         result.seconds_assemble += res.seconds_assemble
         result.seconds_solve += res.seconds_solve
         if on_iteration is not None:
             on_iteration(rec)
         prev_states = states
-        settled = states is None or (len(history) >= 2 and history[-1].changed == 0 and history[-2].changed == 0)
-        # a cut step (dt or load) is a partial relaxation: its small increment proves nothing
-        eligible = n > sched_len and not (use_first_guess and n == 1) and ctl.full(step_dt, load)
-        if eligible and total < tol and res.iterations <= 1 and settled:
+        if candidate and at_rest[0] <= at_rest[1]:
             result.reference, result.converged, result.stop_reason = ref, True, "converged"
             return result
+        if candidate:
+            last_rest = at_rest
     result.reference = ref
+    last = history[-1]
+    rest = ""
+    if last_rest is not None:
+        rest = (f"; X0 is not at rest: scaled residual {last_rest[0]:.3e} > {last_rest[1]:.1e} "
+                f"at {last_rest[2]}")
     result.stop_reason = (f"max_iterations: {nmax} iterations without meeting the stopping rule "
-                          f"(last scaled increment {history[-1].increment_norm:.3e}, "
-                          f"Newton iterations {history[-1].newton_iterations}, state changes {history[-1].changed})")
+                          f"(last scaled increment {last.increment_norm:.3e} rms, {last.increment_max:.3e} max, "
+                          f"Newton iterations {last.newton_iterations}, state changes {last.changed}{rest})")
     return result
 
 
-def _naive(model, tol: float, nmax: int, ctl: StepControl, on_iteration) -> InitResult:
+def _naive(model: InitializableModel, tol: float, nmax: int, ctl: StepControl, on_iteration) -> InitResult:
     """X0 = 0 fixed: apply the loads at once and march pseudo time steps to equilibrium.
 
     As for the fixed point, the first step holds the pressures at the hydrostatic profile while
@@ -276,6 +334,7 @@ def _naive(model, tol: float, nmax: int, ctl: StepControl, on_iteration) -> Init
     out = InitResult(reference=ref, converged=False, stop_reason="max_iterations", history=history, method="naive")
     held = model.hydrostatic_state()
     decoupled = bool(held)  # the first (load) steps: mechanics under the held pressure
+    last_rest = None  # the last at-rest check that failed
     for n in range(1, nmax + 1):
         t0 = time.perf_counter()
         while True:
@@ -290,7 +349,8 @@ def _naive(model, tol: float, nmax: int, ctl: StepControl, on_iteration) -> Init
                 parts.update({k: v.copy() for k, v in scaled.items()})
                 guess = model.initial_guess(model.unknowns.join(parts), ref)
             try:
-                res = model.solve_step(ref, step_dt, dx_prev=dx, params=params, dx_guess=guess)
+                opts = None if last_rest is None else replace(model.newton_options(), min_iterations=1)
+                res = model.solve_step(ref, step_dt, dx_prev=dx, params=params, dx_guess=guess, options=opts)
                 break
             except NewtonError as e:
                 if not ctl.cut():
@@ -309,27 +369,35 @@ def _naive(model, tol: float, nmax: int, ctl: StepControl, on_iteration) -> Init
         changed = -1 if prev_states is None or states is None else int(np.count_nonzero(states != prev_states))
         prev_states = states
         total = float(np.sqrt(np.mean((scale * step) ** 2))) if step.size else 0.0
+        inc_max = float(np.abs(scale * step).max()) if step.size else 0.0
         counts = (0, 0, 0) if states is None else tuple(int(np.count_nonzero(states == k)) for k in range(3))
         rec = InitIteration(n, total, {k: float(np.sqrt(np.mean(v**2))) if v.size else 0.0
                                        for k, v in model.unknowns.split(scale * step).items()},
                             res.iterations, *counts, changed=max(changed, 0) if states is not None else 0,
                             seconds=time.perf_counter() - t0, parameters={}, cuts=cuts, time_step=step_dt,
-                            flips=res.flips, load_factor=load, frozen=res.frozen)
+                            flips=res.flips, load_factor=load, frozen=res.frozen, increment_max=inc_max)
         history.append(rec)
         out.seconds_assemble += res.seconds_assemble
         out.seconds_solve += res.seconds_solve
         if on_iteration is not None:
             on_iteration(rec)
-        if n >= 2 and not was_decoupled and total < tol and res.iterations <= 1 and ctl.full(step_dt, load):
-            out.converged, out.stop_reason = True, "converged"
-            break
+        if (n >= 2 and not was_decoupled and total < tol and inc_max < tol and res.iterations <= 1
+                and ctl.full(step_dt, load)):
+            at_rest = model.at_rest_residual(ref, params, dx=dx)
+            history[-1] = replace(rec, at_rest_residual=at_rest[0])
+            if at_rest[0] <= at_rest[1]:
+                out.converged, out.stop_reason = True, "converged"
+                break
+            last_rest = at_rest
     if not out.converged:
-        out.stop_reason = f"max_iterations: {nmax} steps without reaching equilibrium"
+        rest = "" if last_rest is None else (f"; the state is not at rest: scaled residual {last_rest[0]:.3e} > "
+                                             f"{last_rest[1]:.1e} at {last_rest[2]}")
+        out.stop_reason = f"max_iterations: {nmax} steps without reaching equilibrium{rest}"
     out.reference = _naive_reference(model, ref, dx)
     return out
 
 
-def _naive_reference(model, zero: ReferenceState, dx: np.ndarray) -> ReferenceState:
+def _naive_reference(model: InitializableModel, zero: ReferenceState, dx: np.ndarray) -> ReferenceState:
     """The naive state as a reference whose constitutive laws stay expanded around zero."""
     vals = model.unknowns.split(dx)
     return replace(zero, values={k: v.copy() for k, v in vals.items()}, meta={"laws_reference": "stress_free",

@@ -1,25 +1,45 @@
 """Sparse direct linear solvers behind one small interface.
 
 ``"pardiso"`` (pypardiso, MKL) is used by ``"auto"`` where it is installed; ``"scipy"`` (SuperLU
-with the COLAMD column ordering; optionally on the row- and column-equilibrated matrix) always works. Nothing outside ``solvers/`` chooses a backend.
+with the COLAMD column ordering; optionally on the row- and column-equilibrated matrix) always
+works. Nothing outside ``solvers/`` chooses a backend.
+
+Setting the environment variable ``REFSTATE_DFM_NO_PARDISO=1`` (any value but empty, ``0``,
+``false``, ``no`` or ``off``) makes the library behave exactly as if pypardiso were not
+installed: :func:`pardiso_available` returns False, ``"auto"`` resolves to ``"scipy"`` and an
+explicit ``"pardiso"`` raises the same :class:`LinearSolverError` as when the package is
+missing. It is read at every call (not at import), e.g. to run the test suite as on a machine
+without the ``fast`` extra: ``REFSTATE_DFM_NO_PARDISO=1 python -m pytest``.
 """
 from __future__ import annotations
 
+import os
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 import scipy.sparse as sps
 import scipy.sparse.linalg as spla
 
+from ..errors import NumericalError
+
 BACKENDS = ("auto", "scipy", "pardiso")
+NO_PARDISO_ENV = "REFSTATE_DFM_NO_PARDISO"
 
 
-class LinearSolverError(RuntimeError):
+class LinearSolverError(NumericalError):
     """The linear system could not be factorized (singular or non-finite matrix)."""
 
 
+def pardiso_disabled() -> bool:
+    """True when ``REFSTATE_DFM_NO_PARDISO`` is set to a true value (see the module docstring)."""
+    return os.environ.get(NO_PARDISO_ENV, "").strip().lower() not in ("", "0", "false", "no", "off")
+
+
 def pardiso_available() -> bool:
+    """pypardiso is importable and not disabled by ``REFSTATE_DFM_NO_PARDISO``."""
+    if pardiso_disabled():
+        return False
     try:
         import pypardiso  # noqa: F401
     except Exception:  # noqa: BLE001 - any import failure means "not available"
@@ -126,14 +146,14 @@ class DirectSolver:
         return Factorization("pardiso", solve)
 
 
-def factorize(a: sps.spmatrix, backend: "str | DirectSolver" = "auto", *, equilibrate: bool = False) -> Factorization:
+def factorize(a: sps.spmatrix, backend: str | DirectSolver = "auto", *, equilibrate: bool = False) -> Factorization:
     """Factorize the square sparse matrix ``a`` (a backend name or a reusable solver);
     ``equilibrate``: SuperLU on the row- and column-equilibrated matrix (for a named backend)."""
     solver = backend if isinstance(backend, DirectSolver) else DirectSolver(backend, equilibrate=equilibrate)
     return solver.factorize(a)
 
 
-def solve(a: sps.spmatrix, b: np.ndarray, backend: "str | DirectSolver" = "auto", *,
+def solve(a: sps.spmatrix, b: np.ndarray, backend: str | DirectSolver = "auto", *,
           equilibrate: bool = False) -> np.ndarray:
     """Solve ``a x = b`` by a sparse direct method."""
     return factorize(a, backend, equilibrate=equilibrate)(b)

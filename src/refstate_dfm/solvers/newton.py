@@ -46,12 +46,13 @@ from __future__ import annotations
 
 import logging
 import time
+from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 import scipy.sparse as sps
 
+from ..errors import NumericalError
 from .linear import DirectSolver, LinearSolverError
 
 Residual = Callable[[np.ndarray], tuple[np.ndarray, sps.spmatrix]]
@@ -73,6 +74,9 @@ class NewtonOptions:
     #: round-off floor: the residual tolerance is max(residual_tol, roundoff eps |x|_inf); 0: off.
     #: For rows equilibrated to unit max entry, evaluating r(x) already errs by ~eps nnz_row |x|_inf
     roundoff: float = 0.0
+    #: iterate at least this often even when the start already meets the tolerance (the
+    #: initializer's refinement of an X0 whose max-norm at-rest residual is above it)
+    min_iterations: int = 0
 
     def __post_init__(self) -> None:
         if self.freeze_after < 0:
@@ -120,7 +124,7 @@ class NewtonResult:
         return int(sum(h.changed.size for h in self.history))
 
 
-class NewtonError(RuntimeError):
+class NewtonError(NumericalError):
     """Newton failed; ``reason`` is one of :data:`REASONS` (see the module docstring):
     'max_iterations', 'cycling', 'singular', 'non_finite'. ``cells`` are the flipping/cycling
     fracture cells or the non-finite equations; ``history`` the iterations done."""
@@ -187,7 +191,7 @@ def newton(
     rnorm = _rms(residual_scale * r)
     result = NewtonResult(x=x, converged=False, iterations=0, history=history, initial_residual_norm=rnorm)
     s_prev = None if state is None else state(x)
-    if rnorm <= _tolerance(options, x, offset):
+    if rnorm <= residual_tolerance(options, x, offset) and options.min_iterations <= 0:
         result.converged = True
         return result
     flips: dict[int, int] = {}
@@ -209,7 +213,7 @@ def newton(
         step = smax
         x_new = x + step * dx
         r_new, jac_new = fun(x_new)
-        if options.line_search and rnorm > _tolerance(options, x, offset):
+        if options.line_search and rnorm > residual_tolerance(options, x, offset):
             # (below the residual tolerance the Armijo test only sees round-off: full steps)
             trial = r_new
             # a non-finite trial is never accepted: halve down to 1e-12 then; the Armijo
@@ -242,7 +246,7 @@ def newton(
         s_prev = s
         settled = step == 1.0 and changed.size == 0
         n_frozen = 0 if frozen is None else int(np.count_nonzero(frozen >= 0))
-        tol = _tolerance(options, x, offset)
+        tol = residual_tolerance(options, x, offset)
         if rnorm <= tol and (inc <= options.increment_tol or settled):
             if n_frozen == 0:
                 history.append(NewtonIteration(it, rnorm, inc, step, _counts(s), changed, t_asm, t_sol, 0))
@@ -310,7 +314,7 @@ def _sequences(cells: np.ndarray, seq: dict[int, list[int]], limit: int = 12) ->
     return ", ".join(parts) + more
 
 
-def _tolerance(options: NewtonOptions, x: np.ndarray, offset: np.ndarray | None = None) -> float:
+def residual_tolerance(options: NewtonOptions, x: np.ndarray, offset: np.ndarray | None = None) -> float:
     """The residual tolerance at ``x``: ``residual_tol``, raised to the round-off floor
     ``roundoff eps |x|_inf`` (a residual smaller than its own evaluation error cannot be asked),
     capped at sqrt(eps)."""

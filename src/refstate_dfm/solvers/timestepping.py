@@ -7,11 +7,12 @@ times in a row; after a success the step may grow again (``growth``) up to the s
 """
 from __future__ import annotations
 
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
-from typing import Callable, Sequence
 
 import numpy as np
 
+from ..errors import NumericalError
 from .newton import NewtonError, NewtonResult
 
 
@@ -57,7 +58,7 @@ class StepRecord:
     result: NewtonResult = field(repr=False)
 
 
-class TimeSteppingError(RuntimeError):
+class TimeSteppingError(NumericalError):
     """A step failed even after the allowed number of cuts; carries the last Newton error."""
 
     def __init__(self, message: str, records: list[StepRecord], cause: NewtonError) -> None:

@@ -52,6 +52,8 @@ from typing import Any
 
 import numpy as np
 
+from . import StudyError
+
 __all__ = [
     "ERRORS", "COUNTS", "Config", "StudyPlan", "MatrixMesh", "FractureMesh", "add_arguments", "main",
     "scene_plan", "case_plan", "run_key", "run_study", "pareto_front", "matrix_error", "fracture_error",
@@ -128,9 +130,9 @@ def scene_plan(scene: Any, name: str, *, ladder: Sequence[float] = LADDER,
     groups = set(groups)
     unknown = groups - set(GROUPS)
     if unknown:
-        raise ValueError(f"unknown study group(s) {sorted(unknown)}; choose from {GROUPS}")
+        raise StudyError(f"unknown study group(s) {sorted(unknown)}; choose from {GROUPS}")
     if not ladder:
-        raise ValueError("the h_fracture ladder is empty")
+        raise StudyError("the h_fracture ladder is empty")
     hf0, hfar0 = scene.mesh.h_fracture, scene.mesh.h_far
     h_far = tuple(h_far) if h_far else tuple(round(f * hfar0, 9) for f in H_FAR_FACTORS)
     ladder = sorted({float(f) for f in ladder}, reverse=True)
@@ -151,14 +153,17 @@ def scene_plan(scene: Any, name: str, *, ladder: Sequence[float] = LADDER,
     at = (("mesh.h_fracture", hs),) if hs != hf0 else ()
     where = f" (h_fracture={_fmt(hs)})" if at else ""
     if "newton_tolerance" in groups:
-        configs += [Config("newton_tolerance", f"newton_tolerance={_fmt(t)}{where}", at + (("solver.newton_tolerance", t),))
+        configs += [Config("newton_tolerance", f"newton_tolerance={_fmt(t)}{where}",
+                           at + (("solver.newton_tolerance", t),))
                     for t in NEWTON_TOLERANCES if t != scene.solver.newton_tolerance]
     if "init_tolerance" in groups:
-        configs += [Config("init_tolerance", f"init_tolerance={_fmt(t)}{where}", at + (("initialization.tolerance", t),))
+        configs += [Config("init_tolerance", f"init_tolerance={_fmt(t)}{where}",
+                           at + (("initialization.tolerance", t),))
                     for t in INIT_TOLERANCES if t != scene.initialization.tolerance]
     if "discretization" in groups:
         other = "tpfa" if scene.solver.discretization == "mpfa" else "mpfa"
-        configs.append(Config("discretization", f"discretization={other}{where}", at + (("solver.discretization", other),)))
+        configs.append(Config("discretization", f"discretization={other}{where}",
+                              at + (("solver.discretization", other),)))
     if "linear_solver" in groups:
         configs.append(Config("linear_solver", f"linear_solver=direct (SuperLU){where}",
                               at + (("solver.linear_solver", "direct"),)))
@@ -200,7 +205,7 @@ def case_plan(names: Iterable[str] | None = None, max_level: int | None = None) 
     configs: list[Config] = []
     for name in names:
         if name not in vc.CASES:
-            raise ValueError(f"unknown verification case {name!r}; choose from {sorted(vc.CASES)}")
+            raise StudyError(f"unknown verification case {name!r}; choose from {sorted(vc.CASES)}")
         spec = vc.CASES[name]
         levels = [lv for lv in spec.levels if max_level is None or lv <= max_level] or [spec.levels[0]]
         configs += [Config(f"case:{name}", "default", case=name, level=int(lv)) for lv in levels]
@@ -566,11 +571,11 @@ class MatrixMesh:
     pairs: np.ndarray  # (m, 2) neighbouring cells (sharing a node of the split grid)
 
     @classmethod
-    def from_arrays(cls, a: Mapping[str, np.ndarray]) -> "MatrixMesh":
+    def from_arrays(cls, a: Mapping[str, np.ndarray]) -> MatrixMesh:
         return cls(a["nodes"], a["tris"], a["centers"], a["volumes"], a["pairs"])
 
     @classmethod
-    def from_triangles(cls, nodes: np.ndarray, tris: np.ndarray) -> "MatrixMesh":
+    def from_triangles(cls, nodes: np.ndarray, tris: np.ndarray) -> MatrixMesh:
         """From nodes and triangles (neighbours: triangles sharing a node)."""
         p = nodes[tris]
         area = 0.5 * np.abs((p[:, 1, 0] - p[:, 0, 0]) * (p[:, 2, 1] - p[:, 0, 1])
@@ -750,8 +755,8 @@ def nearest_segment(segments: np.ndarray, points: np.ndarray, k: int = 16) -> tu
     cand = cand.reshape(points.shape[0], k)
     a, b = segments[cand, :2], segments[cand, 2:]
     d = b - a
-    t = np.clip(np.einsum("nkj,nkj->nk", points[:, None, :] - a, d) / np.maximum(np.einsum("nkj,nkj->nk", d, d), 1e-300),
-                0.0, 1.0)
+    t = np.clip(np.einsum("nkj,nkj->nk", points[:, None, :] - a, d)
+                / np.maximum(np.einsum("nkj,nkj->nk", d, d), 1e-300), 0.0, 1.0)
     dist = np.linalg.norm(points[:, None, :] - (a + t[..., None] * d), axis=2)
     j = np.argmin(dist, axis=1)
     rows = np.arange(points.shape[0])
@@ -916,7 +921,8 @@ def write_table(rows: list[dict[str, Any]], stem: Path, meta: Mapping[str, Any])
                 w.writerow({k: _csv_value(row.get(k)) for k in cols})
 
     def json_write(p: Path) -> None:
-        clean = [{k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in r.items()} for r in rows]
+        clean = [{k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in r.items()}
+                 for r in rows]
         p.write_text(json.dumps(_jsonable({"meta": meta, "rows": clean}), indent=1), encoding="utf-8")
 
     out = [stem.with_suffix(".csv"), stem.with_suffix(".json")]
@@ -1174,7 +1180,8 @@ def md_case_ratios(rows: list[dict[str, Any]]) -> str:
             names = sorted(k[4:] for k in b if k.startswith("err_") and b[k] is not None and a.get(k))
             gains = ", ".join(f"{a['err_' + n] / b['err_' + n]:.1f}× in {n}" for n in names)
             lines.append(f"- {case}, level {a['level']} → {b['level']} (h {_g(a['h'], 3)} → {_g(b['h'], 3)}): "
-                         f"{b['t_total'] / a['t_total']:.1f}× time, {b['cells'] / a['cells']:.1f}× cells, buys {gains}.")
+                         f"{b['t_total'] / a['t_total']:.1f}× time, {b['cells'] / a['cells']:.1f}× cells, "
+                         f"buys {gains}.")
     return "\n".join(lines)
 
 
@@ -1192,7 +1199,8 @@ def md_presets(rows: list[dict[str, Any]]) -> str:
     for name in PRESETS:
         rel, ab = RELATIVE[name], ABSOLUTE[name]
         r = pre.get(name)
-        setting = [name, f"{rel['mesh.h_fracture']:g} L" + (f" = {_fmt(r['h_fracture'])} m" if r and r["h_fracture"] else ""),
+        setting = [name,
+                   f"{rel['mesh.h_fracture']:g} L" + (f" = {_fmt(r['h_fracture'])} m" if r and r["h_fracture"] else ""),
                    f"{rel['mesh.h_far']:g} L" + (f" = {_fmt(r['h_far'])} m" if r and r["h_far"] else ""),
                    _fmt(ab["solver.newton_tolerance"]), _fmt(ab["initialization.tolerance"])]
         if r is None or r["status"] not in ("ok", "not_converged"):
@@ -1220,10 +1228,10 @@ def update_markers(page: Path, sections: Mapping[str, str]) -> None:
     """Replace the text between ``<!-- BEGIN GENERATED: name -->`` and ``<!-- END GENERATED: name -->``."""
     text = page.read_text(encoding="utf-8")
     for name, body in sections.items():
-        pat = re.compile(rf"(<!-- BEGIN GENERATED: {re.escape(name)} -->\n).*?(<!-- END GENERATED: {re.escape(name)} -->)",
-                         re.S)
+        pat = re.compile(rf"(<!-- BEGIN GENERATED: {re.escape(name)} -->\n).*?"
+                         rf"(<!-- END GENERATED: {re.escape(name)} -->)", re.S)
         if not pat.search(text):
-            raise ValueError(f"{page}: no generated section {name!r} (markers <!-- BEGIN GENERATED: {name} -->)")
+            raise StudyError(f"{page}: no generated section {name!r} (markers <!-- BEGIN GENERATED: {name} -->)")
         text = pat.sub(lambda m: m.group(1) + body.rstrip() + "\n" + m.group(2), text)
     _atomic_write(page, lambda p: p.write_text(text, encoding="utf-8"))
 
@@ -1284,7 +1292,8 @@ def main(args: argparse.Namespace) -> int:
     t_start = time.perf_counter()
     cache = Path(args.cache) if args.cache else default_cache()
     if args.docs:
-        data_dir, fig_dir, page = Path("docs/data/accuracy"), Path("docs/figures/accuracy"), Path("docs/accuracy_cost.md")
+        data_dir, fig_dir = Path("docs/data/accuracy"), Path("docs/figures/accuracy")
+        page = Path("docs/accuracy_cost.md")
         if not page.is_file():
             raise FileNotFoundError(f"--docs: {page} not found (run from the repository root)")
         if args.out:
@@ -1349,13 +1358,13 @@ def main(args: argparse.Namespace) -> int:
         written.append(page)
     elapsed = time.perf_counter() - t_start
     print(f"accuracy study: {runs} runs ({new} new, {runs - new} cached; run time {run_seconds:.0f} s) "
-          f"in {elapsed:.0f} s; wrote {len(written)} files to {data_dir}" + (f", {fig_dir}" if fig_dir != data_dir else ""))
+          f"in {elapsed:.0f} s; wrote {len(written)} files to {data_dir}"
+          + (f", {fig_dir}" if fig_dir != data_dir else ""))
     return 0
 
 
 if __name__ == "__main__":
     if len(sys.argv) == 3 and sys.argv[1] == "worker":
         raise SystemExit(worker(sys.argv[2]))
-    from ..cli import main as cli_main
-
-    raise SystemExit(cli_main(["study", "accuracy", *sys.argv[1:]]))
+    # the command line, in a process of its own: nothing in the package imports refstate_dfm.cli
+    raise SystemExit(subprocess.call([sys.executable, "-m", "refstate_dfm", "study", "accuracy", *sys.argv[1:]]))

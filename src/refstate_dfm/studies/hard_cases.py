@@ -40,6 +40,7 @@ FEATURES: dict[str, str] = {
     "rigid_modes": "rigid-mode Lagrange multipliers for traction boundaries",
     "floating_block_detection": "detection of blocks cut out by fractures (equations.mechanics.floating_blocks)",
     "initial_guess": "the closed start lambda = (0, -1) from a stress-free state",
+    "at_rest_check": "the initializer's stopping rule: max-norm increment and the at-rest residual of G at X0",
     "none": "nothing special: the plain semi-smooth Newton and fixed point",
 }
 
@@ -328,7 +329,8 @@ _CASES: list[HardCase] = [
         "cycling guard on (freeze after 3 changes)",
         "the slip row carries |tau| ~ c |slip|: Newton cycles stick<->slip on most cells; no "
         "consistent frozen state exists, so the guard must stop and name the cells and their states "
-        "(1 step cut and 25 Newton iterations instead of 6 and 50 keep the case fast; neither more cuts nor more iterations remove the cycling)",
+        "(1 step cut and 25 Newton iterations instead of 6 and 50 keep the case fast; neither more cuts "
+        "nor more iterations remove the cycling)",
         merge(SHEAR, {"fracture": {"friction": 0.21},
                       "solver": {"tangential_form": "complementarity", "contact_constant_scale": 100.0,
                                  "freeze_after": 3, "max_newton_iterations": 25},
@@ -409,7 +411,7 @@ _CASES: list[HardCase] = [
         "(found by the property sweep as its most frequent non-converging input)",
         merge(MECH, {"fractures": {"segments": [[2.0, 10.5, 8.0, 11.0]]}}),
         "none",
-        Expect("raises", "SceneError", r"effect 'contact' needs fractures"),
+        Expect("raises", "SceneError", r"contact = true needs fractures"),
     ),
     HardCase(
         "residual_aperture_tiny",
@@ -495,6 +497,18 @@ _CASES: list[HardCase] = [
         variants=(("1 s", {"initialization.pseudo_time_step": 1.0}),
                   ("1 year", {"initialization.pseudo_time_step": 31557600.0}),
                   ("1000 years", {"initialization.pseudo_time_step": 31557600000.0})),
+    ),
+    HardCase(
+        "false_convergence_small_step",
+        "unfractured deep box, no-flow sides, no improved first guess, pseudo time step 1e-4 s",
+        "the increment shrinks with the step and one Newton iteration solves any near-linear step: "
+        "the paper's increment criterion alone accepted X0 after 2 iterations with p0 44 MPa off "
+        "hydrostatic (a forward run then moved p by 16 MPa); the at-rest residual (steady row "
+        "scaling) of that X0 is 4.6, far above the Newton tolerance",
+        merge(DEEP, {"fractures": {"segments": []}, "boundary": {"flow": "no_flow"},
+                     "initialization": {"pseudo_time_step": 1.0e-4, "improved_first_guess": False}}),
+        "at_rest_check",
+        Expect("stops", "max_iterations", r"X0 is not at rest: scaled residual"),
     ),
     HardCase(
         "fracture_touching_boundary",
@@ -595,7 +609,8 @@ def _compare(a: _Run, b: _Run) -> dict[str, float]:
 
 def _matches(expect: Expect, run: _Run) -> tuple[bool, str]:
     if expect.outcome == "converges":
-        return run.outcome == "converged", "" if run.outcome == "converged" else f"expected to converge: {run.message[:300]}"
+        ok = run.outcome == "converged"
+        return ok, "" if ok else f"expected to converge: {run.message[:300]}"
     want = "stopped" if expect.outcome == "stops" else "raised"
     if run.outcome != want or run.error != expect.error:
         return False, f"expected {expect.describe()}, got {run.outcome} ({run.error}): {run.message[:300]}"

@@ -4,7 +4,8 @@ Runs the cases of :data:`refstate_dfm.studies.hard_cases.CASES` (all, or ``--cas
 a progress bar on stderr and prints one table row per case: the feature it relies on, the
 expected and the actual outcome, initializer iterations, Newton iterations, pseudo-time-step
 cuts, contact-state flips, frozen cells, the largest contact-condition violation, the
-rigid-mode reaction relative to the load and the seconds. ``--ablate`` reruns each case with each switchable solver feature off (line search,
+rigid-mode reaction relative to the load and the seconds. ``--ablate`` reruns each case with
+each switchable solver feature off (line search,
 cycling guard, step cuts, return map) and reports what happens. ``--docs`` writes
 ``docs/data/robustness.json`` and the table into ``docs/robustness.md`` between the markers
 ``<!-- robustness:begin -->`` / ``<!-- robustness:end -->``. Exit code 0 when every case has
@@ -20,6 +21,8 @@ import sys
 import time
 from pathlib import Path
 from typing import Any
+
+from . import StudyError
 
 BEGIN, END = "<!-- robustness:begin -->", "<!-- robustness:end -->"
 
@@ -122,9 +125,7 @@ def write_docs(docs: Path, results: list, ablations, info: dict[str, Any]) -> li
     page = docs / "robustness.md"
     text = page.read_text(encoding="utf-8") if page.is_file() else f"# Robustness\n\n{BEGIN}\n{END}\n"
     if BEGIN not in text or END not in text:
-        from ..cli import CLIError
-
-        raise CLIError(f"{page}: the markers {BEGIN} / {END} are missing")
+        raise StudyError(f"{page}: the markers {BEGIN} / {END} are missing")
     m = info
     block = (f"{BEGIN}\n\n_Measured {m['date_utc']} UTC on {m['machine']}, {m['cpus']} cores (load "
              f"{m['load_average']}), Python {m['python']}, numpy {m['numpy']}, scipy {m['scipy']}, "
@@ -151,9 +152,7 @@ def main(args: argparse.Namespace) -> int:
     names = list(args.cases or CASES)
     unknown = [n for n in names if n not in CASES]
     if unknown:
-        from ..cli import CLIError
-
-        raise CLIError(f"--cases: unknown hard case(s) {unknown}; known: {', '.join(CASES)}")
+        raise StudyError(f"--cases: unknown hard case(s) {unknown}; known: {', '.join(CASES)}")
     runs = len(names) * (1 + (len(ABLATIONS) if args.ablate else 0))
     results, ablations = [], {}
     console = Console(stderr=True)

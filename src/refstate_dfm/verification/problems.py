@@ -26,17 +26,18 @@ Errors: relative volume-weighted L2 errors of p and u at the final time.
 from __future__ import annotations
 
 import time
-from typing import Callable
+from collections.abc import Callable
 
 import numpy as np
 
 from ..discretization.bc import ScalarBC
-from ..discretization.biot import BiotStepper, biot
+from ..discretization.biot import biot
 from ..discretization.mechanics_bc import VectorBC
 from ..discretization.mpfa import mpfa
 from ..discretization.stiffness import isotropic_stiffness
 from ..discretization.tpfa import tpfa
 from ..equations.contact_mechanics import ContactMechanics, ContactParameters, default_contact_constant
+from ..equations.linear_biot import LinearBiot
 from ..equations.mechanics import build_mechanics_operators, mechanics_bc
 from ..geometry.cleanup import clean_network
 from ..geometry.mesher import mesh_network
@@ -44,7 +45,7 @@ from ..grids.grid import Grid
 from ..grids.mdgrid import FRACTURE_WALL, build_mdgrid
 from ..grids.structured import rectangle_triangles
 from ..solvers.newton import NewtonOptions
-from .analytic import A, E, LAM, MANDEL, MU, P0, mandel_exact, sneddon_displacement, sneddon_opening
+from .analytic import LAM, MANDEL, MU, P0, A, E, mandel_exact, sneddon_displacement, sneddon_opening
 
 STAGES = ("mesh", "discretize", "assemble", "solve", "other")
 
@@ -167,7 +168,8 @@ def mandel(h: float, dt: float, t_end: float = 50.0, *, flow: str = "mpfa", back
     # west/south rollers; north: rigid plate = rollers with the exact plate displacement as u_n;
     # east traction-free and drained
     bcu = VectorBC.from_faces(g, rollers=west | south | north, neumann=east & ~(south | north))
-    bcp = ScalarBC.from_faces(g, dirichlet_faces=np.flatnonzero(east), neumann_faces=np.flatnonzero(west | south | north))
+    bcp = ScalarBC.from_faces(g, dirichlet_faces=np.flatnonzero(east),
+                              neumann_faces=np.flatnonzero(west | south | north))
     d = biot(g, isotropic_stiffness(MANDEL["mu"], MANDEL["lam"], nc), 1.0, bcu)
     fl = FLOW_DISCRETIZATIONS[flow](g, MANDEL["k"] / MANDEL["muf"], bcp)
     t_disc = time.perf_counter()
@@ -181,7 +183,7 @@ def mandel(h: float, dt: float, t_end: float = 50.0, *, flow: str = "mpfa", back
     p, u = mandel_exact(xc[:, 0], xc[:, 1], 0.0)  # exact undrained state
     u = u.ravel()
     t0 = time.perf_counter()
-    st = BiotStepper(d, fl, dt=dt, storage=MANDEL["S"], backend=backend)
+    st = LinearBiot(d, fl, dt=dt, storage=MANDEL["S"], backend=backend)
     t_asm = time.perf_counter() - t0
     t_sol = 0.0
     t, gprev = 0.0, gu(0.0)

@@ -1,0 +1,76 @@
+"""Coupling ``poromechanics`` (mechanics x flow): the Biot terms, in one place for both sides.
+
+* mechanics side: the pressure force ``grad_p p`` in the face tractions (momentum (4e) and the
+  wall force balance (4f)), and the pressure part of the cell stress (3a);
+* flow side: the volumetric terms of the porosity law (3c), ``alpha div_h(u - u0)`` (with the
+  boundary and interface displacement increments) and the MPSA consistency term
+  ``K_cons (p - p0)``, and the Biot modulus 1/M = (alpha - phi)(1 - alpha)/K_dr.
+
+The mechanics and the coupling operators come from one set of MPSA local solves
+(``discretization/biot.py``): the coupling asks the mechanics effect to discretize with it.
+"""
+from __future__ import annotations
+
+import numpy as np
+
+from ..constitutive.matrix import biot_modulus_inverse
+from ..discretization.biot import biot
+from .effects import Coupling, Evaluation, _register_builtin
+
+
+class Poromechanics(Coupling):
+    name = "poromechanics"
+    order = 110
+    operators = ("biot",)
+    between = ("mechanics", "flow")
+    summary = "Biot: pressure force in (4e)/(4f), alpha div u and K_cons p in the porosity (3c), 1/M"
+
+    def configure(self, model) -> None:
+        alpha = model.scene.rock.biot_alpha
+
+        def discretize(g, stiffness, bc):
+            model.operators["biot"] = biot(g, stiffness, alpha, bc)
+            return model.operators["biot"].mechanics
+
+        model.config["mechanics_discretization"] = discretize
+
+    def setup(self, model) -> None:
+        b = model.operators["biot"]
+        bal = model.operators["balance"]
+        mom, force = bal.rows(b.grad_p)
+        model.operators["biot_rows"] = (mom, force)
+        rock = model.scene.rock
+        model.config["biot_modulus_inv"] = biot_modulus_inverse(rock.biot_alpha, rock.porosity,
+                                                                 model.rock.drained_bulk_modulus)
+        model.providers.provide("volumetric", _volumetric, self.name)
+        model.contribute("cell_stress", lambda m, X, with_bc: b.stress_cell_pressure @ X["p"] if "p" in X
+                         else np.zeros(3 * m.mdg.matrix.num_cells), self.name)
+
+    def residual(self, ev: Evaluation) -> None:
+        mom, force = ev.model.operators["biot_rows"]
+        p = ev.X["p"]
+        inv_t = 1.0 / ev.params.t_char
+        ev.add("momentum", (mom @ p).scale(inv_t))
+        if "force_balance" in ev.model.equations.names:
+            ev.add("force_balance", (force @ p).scale(inv_t))
+
+
+def _volumetric(ev: Evaluation):
+    """(alpha div(u - u0), the same at the previous step, K_cons (p - p0), its previous, 1/M)."""
+    m = ev.model
+    b, ops = m.operators["biot"], m.operators["mechanics"]
+    alpha = b.alpha
+
+    def inside(du, du_m):
+        out = b.div_u @ du
+        if m.has_fractures:
+            out = out + b.bound_div_u @ (ops.mortar_to_faces @ du_m)
+        return out * alpha
+
+    dum = ev.v["u_m"] if "u_m" in ev.v else np.zeros(0)
+    dum_p = ev.prev["u_m"] if "u_m" in ev.prev else np.zeros(0)
+    return (inside(ev.v["u"], dum), inside(ev.prev["u"], dum_p), b.stabilization @ ev.v["p"],
+            b.stabilization @ ev.prev["p"], m.config["biot_modulus_inv"])
+
+
+POROMECHANICS = _register_builtin(Poromechanics())

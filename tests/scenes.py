@@ -1,0 +1,22 @@
+"""The small test scenes several test modules share (TOML text)."""
+from __future__ import annotations
+
+#: Two crossing fractures in a 100 m x 100 m block at 3 km depth (the initializer test scene).
+TWO_FRACTURES = "[[30.0, -3060.0, 70.0, -3040.0], [50.0, -3072.0, 52.0, -3028.0]]"
+
+
+def basin(extra: str = "", *, segments: str = TWO_FRACTURES, hf: float = 8.0, hfar: float = 25.0) -> str:
+    """TOML of the 100 m block at 3 km depth (hydrostatic from its top) with ``segments`` and
+    ``extra`` tables appended."""
+    return f"""
+[domain]
+box = [0.0, -3100.0, 100.0, -3000.0]
+[fractures]
+segments = {segments}
+[mesh]
+h_fracture = {hf}
+h_far = {hfar}
+[loads]
+hydrostatic_datum = -3000.0
+{extra}
+"""
