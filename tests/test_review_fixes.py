@@ -2,6 +2,8 @@
 and ``model.fields`` accepts every state the library returns."""
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
 from refstate_dfm.model import build
@@ -67,3 +69,36 @@ def test_closed_fracture_with_a_measured_aperture_is_at_rest_at_x0() -> None:
         x0 = model.state_values(init.reference)
         x1 = model.state_values(run.reference, run.final.dx)
         assert np.abs(x1["u"] - x0["u"]).max() == 0.0 and np.abs(x1["p"] - x0["p"]).max() == 0.0
+
+
+def test_lowering_friction_after_equilibrium_converges(tmp_path) -> None:
+    """Salt Cove coarse (4 m / 60 m), friction 0.6 for three iterations, then 0.4: after the
+    drop only drainage is left (slip dilates, the fracture pressure drops and drains over the
+    pseudo steps); the pseudo step grows past the scene's (``initialization.drainage_growth``)
+    and the equilibrium is reached in <= 10 iterations (before: 20 iterations, not converged),
+    with |t_t| <= 0.4 |t_n| on every contact cell and at rest in a forward run."""
+    import refstate_dfm as rd
+    from refstate_dfm.equations.contact_conditions import check_contact_conditions
+    from refstate_dfm.initialization.fixed_point import parameters_at
+
+    scene = rd.load_scene(Path(__file__).resolve().parents[1] / "examples" / "scenes" / "salt_cove.toml",
+                          overrides={"mesh.h_fracture": 4.0, "mesh.h_far": 60.0})
+    model = build(scene)
+    schedule = {"fracture.friction": (0.6, 0.6, 0.6, 0.4)}
+    init = model.initialize(schedule=schedule)
+    h = init.history
+    print(f"\nfriction 0.6 -> 0.4: {len(h)} iterations, Newton {[r.newton_iterations for r in h]}, "
+          f"dt {[f'{r.time_step:.1e}' for r in h]}")
+    assert init.converged, init.stop_reason
+    assert len(h) <= 10
+    params = parameters_at(model, schedule, len(h))
+    assert params.friction == 0.4
+    check = check_contact_conditions(model, init.reference, params=params)
+    assert check.ok(), check.describe()
+    f = model.fields(init.reference)
+    closed = f["contact_state"] > 0
+    t = f["traction"]
+    assert np.all(np.abs(t[closed, 0]) <= 0.4 * np.abs(t[closed, 1]) * (1 + 1e-9) + 1e-9 * np.abs(t).max())
+    model.params = params  # the forward run with the friction the initializer ended on
+    run = model.run(init.reference, end_time=2 * 86400.0, time_step=86400.0)
+    assert all(s.newton_iterations == 0 for s in run.states)

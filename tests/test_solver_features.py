@@ -227,7 +227,7 @@ def test_fixed_point_load_ramping_rescues_a_large_load() -> None:
     budget of 12 Newton iterations the first fixed-point iteration fails (measured: 15 would be
     needed) however small dt is, since the mechanical load does not depend on dt. Without cutting
     (max_step_cuts = 0) the initializer stops with newton_failed; with it the load is ramped
-    (measured: 3 cuts, loads 0.125, 0.25, 0.5, 1.0 with 8, 6, 5, 10 Newton iterations), dt grows
+    (measured: 6 cuts, loads 1/64 ... 1/2, 1.0 with 8, 6, 7, 5, 5, 9, 10 Newton iterations), dt grows
     back to the scene step and the stopping rule is met at the full step and load. (The budget
     was 30 before the constitutive-layer redesign: the semi-smooth Newton path changed at a
     round-off-level kink, from 43 iterations with cycling to 15; the converged states agree.)"""
@@ -247,7 +247,9 @@ def test_fixed_point_load_ramping_rescues_a_large_load() -> None:
     loads = [r.load_factor for r in h]
     assert loads == sorted(loads) and loads[-1] == 1.0
     full = m.scene.initialization.pseudo_time_step
-    assert h[-1].time_step == full and h[-1].cuts == 0
+    # back to the scene step, and past it once only drainage is left (initialization.drainage_growth)
+    assert h[-1].time_step >= full and h[-1].cuts == 0
+    assert any(r.time_step == full for r in h)
     d = h[0].to_dict()
     assert {"cuts", "time_step", "flips", "load_factor", "frozen"} <= set(d)
 

@@ -197,11 +197,12 @@ class Model:
         if law.accepts is not None and "sigma0" not in law.accepts:
             return law(p.porosity)  # e.g. "given": no reference stress needed
         X0 = self.state_values(ref)
+        alpha = self.scene.rock.biot_alpha
         if "cell_stress" in self._contributions:
             sigma0 = self.total("cell_stress", X0, True).reshape(-1, 3)
-        else:  # no mechanics: no stress, and 1/M = 0 (rigid rock)
-            sigma0 = np.zeros((self.mdg.matrix.num_cells, 3))
-        return law(p.porosity, alpha=self.scene.rock.biot_alpha, bulk_modulus=self.rock.drained_bulk_modulus,
+        else:  # no mechanics: a rigid skeleton, no stress, no coupling (alpha = 0, 1/M = 0)
+            sigma0, alpha = np.zeros((self.mdg.matrix.num_cells, 3)), 0.0
+        return law(p.porosity, alpha=alpha, bulk_modulus=self.rock.drained_bulk_modulus,
                    sigma0=sigma0, p0=X0["p"] if self.flow else 0.0, biot_modulus_inv=self.minv)
 
     # ------------------------------------------------------------------ residual

@@ -457,6 +457,9 @@ class Initialization:
     improved_first_guess: bool = _spec(True, _boolean)
     max_step_cuts: int = _spec(6, _integer(ge=0))  # pseudo-time-step / load cuts in a row after a failure
     step_growth: float = _spec(2.0, _number(gt=1))  # growth after a success, back to the scene step
+    #: growth of the pseudo time step past the scene's step while only drainage is left (no
+    #: contact-state change, schedule done, full load); 1 keeps the scene's step
+    drainage_growth: float = _spec(1.0e6, _number(ge=1))
     schedule: dict[str, tuple[float, ...]] = field(default_factory=dict)
 
     def value(self, key: str, iteration: int, default: float) -> float:

@@ -314,7 +314,9 @@ class Mechanics(Effect):
         if p.load_factor != 1.0:  # load ramping (initializer): the boundary data are scaled
             bcv = bcv * p.load_factor
         inv_t = 1.0 / p.t_char
-        mom = (_linear(bal.momentum, X) + bal.momentum_bc @ bcv).scale(inv_t)
+        # scale the unknowns (diagonal Jacobians: cheap) rather than the products' CSR blocks
+        Xs = {k: X[k] * inv_t for k in ("u", "u_m") if k in X}
+        mom = _linear(bal.momentum, Xs) + bal.momentum_bc @ (bcv * inv_t)
         if "rigid" in X:
             # the rigid-mode multipliers are part of the state (the reaction to the discrete torque
             # imbalance of MPSA-W's weak symmetry); the constraints act on the increments
@@ -322,7 +324,7 @@ class Mechanics(Effect):
             ev.add("rigid", rigid_constraints(ev.model.operators["mechanics"], ev.v["u"]))
         ev.add("momentum", mom)
         if "u_m" in X:
-            ev.add("force_balance", (_linear(bal.force, X) + bal.force_bc @ bcv).scale(inv_t))
+            ev.add("force_balance", _linear(bal.force, Xs) + bal.force_bc @ (bcv * inv_t))
 
     def fields(self, model, ev: Evaluation, out: dict[str, np.ndarray]) -> None:
         g = model.mdg.matrix

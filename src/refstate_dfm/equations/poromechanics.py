@@ -48,11 +48,10 @@ class Poromechanics(Coupling):
 
     def residual(self, ev: Evaluation) -> None:
         mom, force = ev.model.operators["biot_rows"]
-        p = ev.X["p"]
-        inv_t = 1.0 / ev.params.t_char
-        ev.add("momentum", (mom @ p).scale(inv_t))
+        p = ev.X["p"] * (1.0 / ev.params.t_char)  # in t_char units (a diagonal Jacobian: cheap)
+        ev.add("momentum", mom @ p)
         if "force_balance" in ev.model.equations.names:
-            ev.add("force_balance", (force @ p).scale(inv_t))
+            ev.add("force_balance", force @ p)
 
 
 def _volumetric(ev: Evaluation):

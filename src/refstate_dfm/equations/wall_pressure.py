@@ -17,7 +17,7 @@ class WallPressure(Coupling):
         model.operators["wall_pressure"] = (bal.force_scale @ ops.pressure_to_mortar).tocsr()
 
     def residual(self, ev: Evaluation) -> None:
-        ev.add("force_balance", (ev.model.operators["wall_pressure"] @ ev.X["p_f"]).scale(1.0 / ev.params.t_char))
+        ev.add("force_balance", ev.model.operators["wall_pressure"] @ (ev.X["p_f"] * (1.0 / ev.params.t_char)))
 
 
 WALL_PRESSURE = _register_builtin(WallPressure())

@@ -53,6 +53,11 @@ class Network:
     points: np.ndarray
     edges: np.ndarray
     edge_polyline: np.ndarray
+    #: provenance (set by :func:`clean_network`): the input segment each edge comes from (split
+    #: pieces inherit it; of merged duplicates the first kept), and the pairs ``(a, b)``, a < b,
+    #: of different input segments some of whose pieces were merged into one edge
+    edge_segment: np.ndarray | None = None
+    segment_merges: np.ndarray | None = None
 
     def __post_init__(self) -> None:
         pts = np.array(self.points, dtype=float).reshape(-1, 2)
@@ -80,6 +85,16 @@ class Network:
         for name, arr in (("points", pts), ("edges", edg), ("edge_polyline", pol)):
             arr.setflags(write=False)
             object.__setattr__(self, name, arr)
+        if self.edge_segment is not None:
+            src = np.array(self.edge_segment, dtype=np.int64).reshape(-1)
+            if src.shape[0] != edg.shape[0]:
+                raise NetworkError(f"edge_segment has {src.shape[0]} entries for {edg.shape[0]} edges")
+            src.setflags(write=False)
+            object.__setattr__(self, "edge_segment", src)
+        if self.segment_merges is not None:
+            mer = np.array(self.segment_merges, dtype=np.int64).reshape(-1, 2)
+            mer.setflags(write=False)
+            object.__setattr__(self, "segment_merges", mer)
 
     @classmethod
     def empty(cls) -> Network:
@@ -280,10 +295,15 @@ def _proper_crossings(
     return i, j, s, u, x
 
 
-def _split_edges(E: np.ndarray, e: np.ndarray, t: np.ndarray, p: np.ndarray) -> np.ndarray:
-    """Split edges ``E[e]`` at points ``p`` (ordered by parameter ``t``); untouched edges first."""
+def _split_edges(
+    E: np.ndarray, e: np.ndarray, t: np.ndarray, p: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Split edges ``E[e]`` at points ``p`` (ordered by parameter ``t``); untouched edges first.
+
+    Returns the new edges and, for each, the index of the edge of ``E`` it comes from.
+    """
     if e.size == 0:
-        return E
+        return E, np.arange(E.shape[0])
     key = np.unique(np.column_stack([e, p]), axis=0, return_index=True)[1]
     e, t, p = e[key], t[key], p[key]
     split = np.unique(e)
@@ -296,16 +316,29 @@ def _split_edges(E: np.ndarray, e: np.ndarray, t: np.ndarray, p: np.ndarray) -> 
     pieces = np.column_stack([nn[:-1][link], nn[1:][link]])
     keep = np.ones(E.shape[0], dtype=bool)
     keep[split] = False
-    return np.concatenate([E[keep], pieces])
+    return np.concatenate([E[keep], pieces]), np.concatenate([np.flatnonzero(keep), ee[:-1][link]])
 
 
-def _drop_degenerate(E: np.ndarray) -> tuple[np.ndarray, int, int]:
-    """Drop zero-length edges and duplicates (same point pair, either direction; first kept)."""
+def _drop_degenerate(E: np.ndarray) -> tuple[np.ndarray, int, int, np.ndarray, np.ndarray]:
+    """Drop zero-length edges and duplicates (same point pair, either direction; first kept).
+
+    Also returns the index (into the input ``E``) of each kept edge, and the pairs (kept,
+    dropped) of input indices of the duplicates.
+    """
     zero = E[:, 0] == E[:, 1]
-    E = E[~zero]
+    alive = np.flatnonzero(~zero)
+    E = E[alive]
     key = np.sort(E, axis=1)
-    first = np.sort(np.unique(key, axis=0, return_index=True)[1]) if E.size else np.zeros(0, dtype=np.int64)
-    return E[first], int(zero.sum()), int(E.shape[0] - first.size)
+    if E.size:
+        _, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
+        inverse = inverse.reshape(-1)
+        dup = np.flatnonzero(first[inverse] != np.arange(E.shape[0]))
+        pairs = np.column_stack([alive[first[inverse[dup]]], alive[dup]])
+        first = np.sort(first)
+    else:
+        first = np.zeros(0, dtype=np.int64)
+        pairs = np.zeros((0, 2), dtype=np.int64)
+    return E[first], int(zero.sum()), int(E.shape[0] - first.size), alive[first], pairs
 
 
 def _compact(P: np.ndarray, kind: np.ndarray, E: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -341,8 +374,8 @@ def _snap_to_box(P: np.ndarray, box: np.ndarray, tol: float) -> tuple[np.ndarray
 
 def _clip_to_box(
     P: np.ndarray, kind: np.ndarray, E: np.ndarray, box: np.ndarray, tol: float
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, int, int]:
-    """Clip edges to the box; drop edges outside it or lying on its boundary."""
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, int, int, np.ndarray]:
+    """Clip edges to the box; drop edges outside it or lying on its boundary (last: kept ids)."""
     lo, hi = box[:2], box[2:]
     E = _canonical_edges(P, E)
     outside = np.any((P < lo) | (P > hi), axis=1)
@@ -389,8 +422,8 @@ def _clip_to_box(
         | ((y[:, 0] == y[:, 1]) & ((y[:, 0] == box[1]) | (y[:, 0] == box[3])))
     ) & ~drop
     n_boundary = int(along.sum())
-    E = E[~(drop | along)]
-    return P, kind, E, n_clipped, n_outside, n_boundary
+    kept = np.flatnonzero(~(drop | along))
+    return P, kind, E[kept], n_clipped, n_outside, n_boundary, kept
 
 
 def _merge_points(
@@ -419,7 +452,7 @@ def _merge_points(
 
 def _snap_points_to_edges(
     P: np.ndarray, E: np.ndarray, box: np.ndarray | None, tol: float
-) -> tuple[np.ndarray, np.ndarray, int]:
+) -> tuple[np.ndarray, np.ndarray, int, np.ndarray]:
     """Snap points closer than ``tol`` to the interior of an edge onto it and split it there.
 
     A snapped point moves onto its nearest such edge (by less than ``tol``) unless it lies on
@@ -428,13 +461,13 @@ def _snap_points_to_edges(
     broken by coordinates) is done now, the other is re-examined in the next pass.
     """
     if E.shape[0] < 2:
-        return P, E, 0
+        return P, E, 0, np.arange(E.shape[0])
     p, e = _point_edge_pairs(P, E, tol)
     dist, t = _point_segment(P[p], P[E[e, 0]], P[E[e, 1]])
     hit = (dist < tol) & (t > 0.0) & (t < 1.0)
     p, e, t, dist = p[hit], e[hit], t[hit], dist[hit]
     if p.size == 0:
-        return P, E, 0
+        return P, E, 0, np.arange(E.shape[0])
     mid = P[E[e, 0]] + P[E[e, 1]]
     key = np.empty(p.size)
     key[np.lexsort((mid[:, 1], mid[:, 0], P[p, 1], P[p, 0], dist))] = np.arange(p.size)
@@ -454,31 +487,32 @@ def _snap_points_to_edges(
     a, b = P[E[e[sel], 0]], P[E[e[sel], 1]]
     P = P.copy()
     P[p[sel]] = a + t[sel, None] * (b - a)
-    return P, _split_edges(E, e, t, p), int(p.size)
+    E, src = _split_edges(E, e, t, p)
+    return P, E, int(p.size), src
 
 
 def _split_all_crossings(
     P: np.ndarray, kind: np.ndarray, E: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, int, np.ndarray]:
     i, j, s, u, x = _proper_crossings(P, E)
     if i.size == 0:
-        return P, kind, E, 0
+        return P, kind, E, 0, np.arange(E.shape[0])
     ids = P.shape[0] + np.arange(i.size)
-    E = _split_edges(E, np.concatenate([i, j]), np.concatenate([s, u]), np.concatenate([ids, ids]))
+    E, src = _split_edges(E, np.concatenate([i, j]), np.concatenate([s, u]), np.concatenate([ids, ids]))
     P = np.concatenate([P, x])
     kind = np.concatenate([kind, np.full(i.size, _CROSSING)])
-    return P, kind, E, int(i.size)
+    return P, kind, E, int(i.size), src
 
 
 # --------------------------------------------------------------------------------------------
 # Canonical form, polylines and measurements
 # --------------------------------------------------------------------------------------------
-def _trace_polylines(E: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+def _trace_polylines(E: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Group edges into polylines through degree-2 points; return oriented edges and ids.
 
     Polylines start at their lower-index end point (a closed loop: at its lowest point) and
     leave it towards the lower-index neighbour; ids follow that start (then the neighbour).
-    One walk over the edges, O(Ne).
+    One walk over the edges, O(Ne). Also returns the input index of each output edge.
     """
     ne = E.shape[0]
     deg = np.bincount(E.ravel(), minlength=n)
@@ -491,6 +525,7 @@ def _trace_polylines(E: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
     visited = np.zeros(ne, dtype=bool)
     out_edges: list[tuple[int, int]] = []
     out_ids: list[int] = []
+    out_src: list[int] = []
 
     def walk(start: int, slot: int, pid: int) -> None:
         a, e, b = start, int(inc[slot]), int(nbr[slot])
@@ -498,6 +533,7 @@ def _trace_polylines(E: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
             visited[e] = True
             out_edges.append((a, b))
             out_ids.append(pid)
+            out_src.append(e)
             if deg[b] != 2 or b == start:
                 return
             s0 = ptr[b]
@@ -517,7 +553,8 @@ def _trace_polylines(E: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
         if not visited[inc[ptr[v]]]:
             walk(int(v), int(ptr[v]), pid)
             pid += 1
-    return np.array(out_edges, dtype=np.int64).reshape(-1, 2), np.array(out_ids, dtype=np.int64)
+    return (np.array(out_edges, dtype=np.int64).reshape(-1, 2), np.array(out_ids, dtype=np.int64),
+            np.array(out_src, dtype=np.int64))
 
 
 def _smallest_angle_deg(P: np.ndarray, E: np.ndarray) -> float | None:
@@ -605,13 +642,16 @@ def clean_network(
 
     P, inv = np.unique(seg.reshape(-1, 2), axis=0, return_inverse=True)
     E = inv.reshape(-1, 2).astype(np.int64)
+    L = np.arange(E.shape[0], dtype=np.int64)  # input segment of each edge (provenance)
+    merges: list[np.ndarray] = []  # (kept, dropped) input segments of merged duplicates
     kind = np.full(P.shape[0], _ORIGINAL)
     for iteration in range(1, _MAX_ITERATIONS + 1):  # noqa: B007 - the count is read after the loop
         changes = 0
         if bx is not None:
             P, n = _snap_to_box(P, bx, tol)
             report.box_snaps += n
-            P, kind, E, n_clip, n_out, n_bnd = _clip_to_box(P, kind, E, bx, tol)
+            P, kind, E, n_clip, n_out, n_bnd, src = _clip_to_box(P, kind, E, bx, tol)
+            L = L[src]
             report.clipped_segments += n_clip
             report.dropped_outside += n_out
             report.dropped_on_boundary += n_bnd
@@ -619,17 +659,25 @@ def clean_network(
         P, kind, E, n = _merge_points(P, kind, E, bx, tol)
         report.merged_points += n
         changes += n
-        E, n_zero, n_dup = _drop_degenerate(E)
+        E, n_zero, n_dup, src, pairs = _drop_degenerate(E)
+        merges.append(L[pairs])
+        L = L[src]
         report.dropped_zero_length += n_zero
         report.dropped_duplicates += n_dup
         changes += n_zero + n_dup
-        P, E, n = _snap_points_to_edges(P, E, bx, tol)
+        snapped = _snap_points_to_edges(P, E, bx, tol)
+        P, E, n = snapped[:3]
+        # (a stand-in returning (P, E, n) splits nothing: the edges keep their order)
+        L = L[snapped[3]] if len(snapped) > 3 else L
         report.snapped_endpoints += n
         changes += n
-        E, _, n_dup = _drop_degenerate(E)
+        E, _, n_dup, src, pairs = _drop_degenerate(E)
+        merges.append(L[pairs])
+        L = L[src]
         report.dropped_duplicates += n_dup
         changes += n_dup
-        P, kind, E, n = _split_all_crossings(P, kind, E)
+        P, kind, E, n, src = _split_all_crossings(P, kind, E)
+        L = L[src]
         report.crossing_splits += n
         changes += n
         P, kind, E = _compact(P, kind, E)
@@ -645,8 +693,11 @@ def clean_network(
     rank = np.empty_like(order)
     rank[order] = np.arange(order.size)
     P, kind, E = P[order], kind[order], rank[E]
-    E, pid = _trace_polylines(E, P.shape[0])
-    net = Network(P, E, pid)
+    E, pid, src = _trace_polylines(E, P.shape[0])
+    merged = np.concatenate([np.zeros((0, 2), dtype=np.int64), *merges])
+    merged = merged[merged[:, 0] != merged[:, 1]]
+    merged = np.unique(np.sort(merged, axis=1), axis=0) if merged.size else merged
+    net = Network(P, E, pid, edge_segment=L[src], segment_merges=merged)
 
     dist, ip, ie = _min_feature(P, E)
     if dist is not None and dist < tol:

@@ -9,6 +9,12 @@ CSV format (the one of the Salt Cove data)::
 
 Lines starting with ``#`` (after optional blanks) and blank lines are ignored; text after a
 ``#`` on a data line is an inline comment. Every data row has exactly four finite numbers.
+
+Named columns: a header line (not a comment) whose first four names are ``x0,y0,x1,y1`` may
+name further per-segment columns, e.g. ``x0,y0,x1,y1,reference_aperture,friction``; every row
+after it then has that many fields (an empty field means "not set": NaN). A box row, if any,
+comes before the header. :func:`read_network_table` returns the columns;
+:func:`read_network_csv` ignores them.
 """
 from __future__ import annotations
 
@@ -22,7 +28,10 @@ import numpy as np
 
 from ..errors import InputError
 
-__all__ = ["NetworkError", "read_network_csv", "segments_array", "box_array"]
+__all__ = ["NetworkError", "read_network_csv", "read_network_table", "segments_array", "box_array"]
+
+#: the names of the coordinate columns of a header line
+COORDINATE_COLUMNS = ("x0", "y0", "x1", "y1")
 
 _BOX_COMMENT = re.compile(r"\b(box|domain)\b", re.IGNORECASE)
 
@@ -56,8 +65,31 @@ def read_network_csv(
     ``has_box=True/False`` says whether the first data row is the box. With ``None``
     (default) it is the box if a comment line before it mentions "box" or "domain", or, when
     there is no comment at all before it, if it is a proper box (xmin < xmax, ymin < ymax)
-    that contains every endpoint of the remaining rows.
+    that contains every endpoint of the remaining rows. Named columns after a header line
+    (module docstring) are read and dropped; see :func:`read_network_table`.
     Raises :class:`NetworkError` naming the file and line of a malformed row.
+    """
+    box, segments, _columns = read_network_table(path, has_box=has_box)
+    return box, segments
+
+
+def _header_names(text: str) -> list[str] | None:
+    """The column names if ``text`` is a header line (starts with x0,y0,x1,y1), else None."""
+    names = [f.strip() for f in text.split(",")]
+    if len(names) >= 4 and tuple(n.lower() for n in names[:4]) == COORDINATE_COLUMNS:
+        return names
+    return None
+
+
+def read_network_table(
+    path: str | os.PathLike, *, has_box: bool | None = None
+) -> tuple[np.ndarray | None, np.ndarray, dict[str, np.ndarray]]:
+    """Read a network CSV file; return ``(box, segments, columns)``.
+
+    ``columns`` maps each named column after ``x0,y0,x1,y1`` of a header line to an ``(N,)``
+    float array (NaN where a field is empty); it is empty for the plain four-column format.
+    With a header, the box is the single row before it, if any (``has_box`` as in
+    :func:`read_network_csv` decides otherwise only without a header).
     """
     path = Path(path)
     try:
@@ -68,6 +100,10 @@ def read_network_csv(
     linenos: list[int] = []
     box_comment = False
     any_comment_before_data = False
+    names: list[str] | None = None
+    header_line = 0
+    before_header: list[tuple[float, ...]] = []
+    extra: list[list[float]] = []
     for lineno, line in enumerate(text.splitlines(), start=1):
         stripped = line.strip()
         if not stripped:
@@ -78,15 +114,41 @@ def read_network_csv(
                 box_comment = box_comment or bool(_BOX_COMMENT.search(stripped))
             continue
         data = stripped.split("#", 1)[0].strip()
-        rows.append(_parse_row(data, path, lineno))
+        header = _header_names(data)
+        if header is not None:
+            if names is not None:
+                raise NetworkError(f"{path}:{lineno}: second header line (first on line {header_line})")
+            _check_names(header, path, lineno)
+            names, header_line = header, lineno
+            before_header, rows, linenos = rows, [], []
+            continue
+        if names is None:
+            rows.append(_parse_row(data, path, lineno))
+        else:
+            values = _parse_named_row(data, names, path, lineno)
+            rows.append(values[:4])
+            extra.append(list(values[4:]))
         linenos.append(lineno)
+    box = None
+    if names is not None:
+        if len(before_header) > 1:
+            raise NetworkError(f"{path}:{header_line}: {len(before_header)} rows before the header line "
+                               f"(only a box row xmin,ymin,xmax,ymax may precede it)")
+        if before_header and has_box is not False:
+            try:
+                box = box_array(before_header[0])
+            except NetworkError as err:
+                raise NetworkError(f"{path}: row before the header: {err}") from None
+        values = np.array(rows, dtype=float).reshape(-1, 4)
+        table = np.array(extra, dtype=float).reshape(-1, len(names) - 4)
+        columns = {name: table[:, k].copy() for k, name in enumerate(names[4:])}
+        return box, values, columns
     values = np.array(rows, dtype=float).reshape(-1, 4)
     if has_box is None:
         if any_comment_before_data:
             has_box = box_comment
         else:
             has_box = _looks_like_box(values)
-    box = None
     if has_box:
         if len(values) == 0:
             raise NetworkError(f"{path}: no box row (file has no data rows)")
@@ -95,7 +157,37 @@ def read_network_csv(
         except NetworkError as err:
             raise NetworkError(f"{path}:{linenos[0]}: {err}") from None
         values = values[1:]
-    return box, values.copy()
+    return box, values.copy(), {}
+
+
+def _check_names(names: list[str], path: str | os.PathLike, lineno: int) -> None:
+    seen: set[str] = set()
+    for name in names[4:]:
+        if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", name):
+            raise NetworkError(f"{path}:{lineno}: bad column name {name!r} in the header line")
+        if name in seen or name.lower() in COORDINATE_COLUMNS:
+            raise NetworkError(f"{path}:{lineno}: column {name!r} named twice in the header line")
+        seen.add(name)
+
+
+def _parse_named_row(text: str, names: list[str], path: str | os.PathLike, lineno: int) -> tuple[float, ...]:
+    fields = [f.strip() for f in text.split(",")]
+    if len(fields) != len(names):
+        raise NetworkError(f"{path}:{lineno}: expected {len(names)} comma-separated fields "
+                           f"({','.join(names)}), got {len(fields)}: {text!r}")
+    out: list[float] = []
+    for k, (name, f) in enumerate(zip(names, fields)):
+        if not f and k >= 4:
+            out.append(math.nan)  # not set for this segment
+            continue
+        try:
+            v = float(f)
+        except ValueError:
+            raise NetworkError(f"{path}:{lineno}: column {name}: not a number {f!r}") from None
+        if not math.isfinite(v):
+            raise NetworkError(f"{path}:{lineno}: column {name}: non-finite value {f!r}")
+        out.append(v)
+    return tuple(out)
 
 
 def _looks_like_box(values: np.ndarray) -> bool:

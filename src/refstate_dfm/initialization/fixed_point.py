@@ -139,6 +139,8 @@ class StepControl:
     max_cuts: int
     growth: float
     cut_factor: float = 0.5
+    drain_growth: float = 1.0  # growth of dt past full_step while only drainage remains (1: off)
+    max_step: float = float("inf")
     dt: float = field(init=False)
     load: float = 1.0  # load factor of the next attempt
     done: float = 0.0  # load factor of the last converged step
@@ -160,9 +162,16 @@ class StepControl:
         inc = self.load - self.done
         grow = self.growth if self.cuts == 0 else 1.0
         self.done = self.load
-        self.dt = min(self.full_step, self.dt * grow)
+        if self.dt < self.full_step:  # (a drainage step past full_step keeps its size)
+            self.dt = min(self.full_step, self.dt * grow)
         self.load = min(1.0, self.done + inc * grow) if self.done < 1.0 else 1.0
         self.cuts = 0
+
+    def drain(self) -> None:
+        """Grow dt past ``full_step`` (by ``drain_growth``, up to ``max_step``): only drainage is
+        left, which a pseudo step of the scene's size relaxes by a fixed fraction per step."""
+        if self.load >= 1.0 and self.cuts == 0:
+            self.dt = min(max(self.dt, self.full_step) * self.drain_growth, self.max_step)
 
     def full(self, dt: float, load: float) -> bool:
         """Was a step of size ``dt`` at load ``load`` a full one (eligible for the stopping rule)?"""
@@ -214,6 +223,7 @@ def initialize(model: InitializableModel, *, method: str | None = None, toleranc
                max_iterations: int | None = None, pseudo_time_step: float | None = None,
                improved_first_guess: bool | None = None, schedule: dict | None = None,
                max_step_cuts: int | None = None, step_growth: float | None = None,
+               drainage_growth: float | None = None,
                on_iteration: Callable[[InitIteration], None] | None = None) -> InitResult:
     """Reconstruct X0 (paper Algorithm 1) or run the naive initialization; see the module docstring."""
     cfg = model.scene.initialization
@@ -225,6 +235,7 @@ def initialize(model: InitializableModel, *, method: str | None = None, toleranc
     sched = dict(cfg.schedule if schedule is None else schedule)
     max_cuts = cfg.max_step_cuts if max_step_cuts is None else max_step_cuts
     growth = cfg.step_growth if step_growth is None else step_growth
+    drain_growth = cfg.drainage_growth if drainage_growth is None else drainage_growth
     if max_cuts < 0:
         raise InitializationError(f"initialization.max_step_cuts must be >= 0, got {max_cuts}")
     if not growth > 1:
@@ -250,7 +261,7 @@ def initialize(model: InitializableModel, *, method: str | None = None, toleranc
     prev_states = None
     last_rest = None  # the last at-rest check that failed
     sched_len = max((len(v) for v in sched.values()), default=0)
-    ctl = StepControl(dt, max_cuts, growth)
+    ctl = StepControl(dt, max_cuts, growth, drain_growth=drain_growth)
     for n in range(1, nmax + 1):
         t0 = time.perf_counter()
         params = parameters_at(model, sched, n)
@@ -299,6 +310,10 @@ def initialize(model: InitializableModel, *, method: str | None = None, toleranc
         if on_iteration is not None:
             on_iteration(rec)
         prev_states = states
+        # only drainage left (no contact-state change, the schedule done, the load full): grow
+        # the pseudo time step past the scene's one (docs/initialization.md, "Drainage")
+        if eligible and changed == 0 and not candidate:
+            ctl.drain()
         if candidate and at_rest[0] <= at_rest[1]:
             result.reference, result.converged, result.stop_reason = ref, True, "converged"
             return result
