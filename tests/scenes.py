@@ -20,3 +20,37 @@ h_far = {hfar}
 hydrostatic_datum = -3000.0
 {extra}
 """
+
+
+def channel(segments: str, fracture: str = "", extra: str = "") -> str:
+    """TOML of a 10 m x 2 m flow-only box (no gravity, incompressible) with nearly impermeable
+    matrix and interfaces, p = 1 MPa on the left and 0 on the right, no flow elsewhere: the
+    fractures ``segments`` carry the flow. ``fracture``: more [fracture] keys; ``extra``: tables."""
+    return f"""
+[domain]
+box = [0.0, 0.0, 10.0, 2.0]
+[fractures]
+segments = {segments}
+[mesh]
+h_fracture = 0.5
+h_far = 1.0
+[effects]
+mechanics = false
+gravity = false
+fluid_compressibility = false
+[rock]
+permeability = 1e-24
+[fracture]
+normal_permeability = 1e-24
+residual_aperture = 1e-4
+{fracture}
+[loads]
+hydrostatic = false
+[boundary]
+flow = "no_flow"
+[boundary.left]
+flow = {{ pressure = 1.0e6 }}
+[boundary.right]
+flow = {{ pressure = 0.0 }}
+{extra}
+"""

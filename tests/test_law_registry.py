@@ -13,37 +13,12 @@ from refstate_dfm.constitutive import QUANTITIES, LawCheckError, LawError, get_l
 from refstate_dfm.equations.flow import fracture_darcy_flux
 from refstate_dfm.model import build
 from refstate_dfm.scene import SceneError, load_scene_text
+from scenes import channel
 
 # One horizontal fracture across a 10 m x 2 m box, flow only (no gravity): a pressure drop of
 # 1 MPa from left to right; matrix and interface nearly impermeable so the fracture carries the
 # flow alone (steady state: dt = 1e12 s).
-ONE_FRACTURE = """
-[domain]
-box = [0.0, 0.0, 10.0, 2.0]
-[fractures]
-segments = [[0.0, 1.0, 10.0, 1.0]]
-[mesh]
-h_fracture = 0.5
-h_far = 1.0
-[effects]
-mechanics = false
-gravity = false
-fluid_compressibility = false
-[rock]
-permeability = 1e-24
-[fracture]
-normal_permeability = 1e-24
-residual_aperture = 1e-4
-reference_aperture = 1e-4
-[loads]
-hydrostatic = false
-[boundary]
-flow = "no_flow"
-[boundary.left]
-flow = { pressure = 1.0e6 }
-[boundary.right]
-flow = { pressure = 0.0 }
-"""
+ONE_FRACTURE = channel("[[0.0, 1.0, 10.0, 1.0]]", "reference_aperture = 1e-4")
 
 
 def eight_times_cubic(a_hydr, **kw):

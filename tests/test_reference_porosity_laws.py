@@ -22,6 +22,7 @@ from refstate_dfm.constitutive.matrix import (
 )
 from refstate_dfm.model import build
 from refstate_dfm.scene import load_scene_text
+from scenes import basin
 
 MU, LAM = 16.8e9, 19.73e9  # Salt Cove rock
 K = drained_bulk_modulus(MU, LAM)
@@ -102,26 +103,13 @@ def test_registered_and_checked() -> None:
     rd.check_law("matrix.reference_porosity", "stress_consistent", np.array([PHI_REF, 0.1, 0.3]), wrt="p0", **kw)
 
 
-SCENE = """
-[domain]
-box = [0.0, -3100.0, 100.0, -3000.0]
-[fractures]
-segments = [[30.0, -3060.0, 70.0, -3040.0], [50.0, -3072.0, 52.0, -3028.0]]
-[mesh]
-h_fracture = 4.0
-h_far = 15.0
-[loads]
-hydrostatic_datum = -3000.0
-[rock]
-reference_porosity = "{law}"
-biot_alpha = 0.8
-"""
+SCENE = basin('[rock]\nreference_porosity = "{law}"\nbiot_alpha = 0.8', hf=4.0, hfar=15.0)
 
 
 def test_model_porosity_follows_the_law_from_the_reported_stress_and_pressure() -> None:
     """rock.reference_porosity = "stress_consistent": the porosity of X0 is the law evaluated at
     the reported stress and pressure of X0, and differs from the paper's (3d)."""
-    model = build(load_scene_text(SCENE.format(law="stress_consistent")))
+    model = build(load_scene_text(SCENE.replace("{law}", "stress_consistent")))
     assert model.laws.reference_porosity.name == "stress_consistent"
     init = model.initialize()
     assert init.converged, init.stop_reason

@@ -256,8 +256,8 @@ def _init_writers(model: Any, init: Any, run: Any) -> list[Callable[[Path], list
                                                      label="fracture pressure [Pa]", cmap="plasma"))
     if "traction" in f:
         tn, tt = f["traction"][:, 1], f["traction"][:, 0]
-        mu = model.params.friction
-        tend = np.abs(tt) / np.maximum(mu * np.abs(tn), 1e-300) if mu > 0 else np.zeros_like(tt)
+        mu = np.broadcast_to(np.asarray(model.params.friction, dtype=float), tt.shape)  # may be per cell
+        tend = np.where(mu > 0, np.abs(tt) / np.maximum(mu * np.abs(tn), 1e-300), 0.0)
         writers.append(lambda d: plot_fracture_field(mdg, np.minimum(tend, 1.0), d / "slip_tendency.png",
                                                      label="slip tendency |t_t| / (mu |t_n|)", cmap="cividis"))
     if run is not None:

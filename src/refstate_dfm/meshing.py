@@ -14,7 +14,7 @@ import numpy as np
 
 from .scene import Scene
 
-__all__ = ["MeshReport", "scene_segments", "build_grid", "MESH_KEYS"]
+__all__ = ["MeshReport", "scene_segments", "scene_segment_columns", "build_grid", "MESH_KEYS"]
 
 #: the keys of the ``mesh`` block of summary.json (DESIGN §7)
 MESH_KEYS = ("matrix_cells", "fracture_cells", "interface_cells", "intersections", "min_angle_deg")
@@ -68,6 +68,17 @@ def scene_segments(scene: Scene) -> tuple[np.ndarray, str]:
     return np.zeros((0, 4)), "none"
 
 
+def scene_segment_columns(scene: Scene) -> dict[str, np.ndarray]:
+    """The named per-segment columns of the scene's fracture file (``{}`` without a header
+    line or for inline segments); see :mod:`refstate_dfm.geometry.network`."""
+    fr = scene.fractures
+    if fr.file is None:
+        return {}
+    from .geometry.network import read_network_table
+
+    return read_network_table(fr.file)[2]
+
+
 def build_grid(scene: Scene, *, quiet: bool = True,
                on_stage: Callable[[str], None] | None = None) -> tuple[Any, MeshReport]:
     """Clean the scene's network, mesh it with gmsh and build the split grid.
@@ -99,7 +110,11 @@ def build_grid(scene: Scene, *, quiet: bool = True,
     timings["mesh"] = time.perf_counter() - t0
 
     t0 = stage("grid")
-    mdg = build_mdgrid(trimesh, box)
+    fseg = merges = None
+    if network.edge_segment is not None:  # provenance: input segment of each fracture cell
+        fseg = np.asarray(network.edge_segment)[np.asarray(trimesh.fracture_network_edge, dtype=np.int64)]
+        merges = network.segment_merges
+    mdg = build_mdgrid(trimesh, box, fracture_segment=fseg, segment_merges=merges)
     timings["grid"] = time.perf_counter() - t0
     timings["total"] = time.perf_counter() - t_start
 

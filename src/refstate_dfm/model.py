@@ -391,6 +391,13 @@ class Model:
             out["fracture_normal"] = fr.normals.copy()
         for part in self.parts:
             part.fields(self, ev, out)
+        if self.has_fractures:  # per-fracture values in use ([[fracture.groups]], file columns)
+            from .equations.parameters import PER_FRACTURE_KEYS
+
+            for name in PER_FRACTURE_KEYS:
+                value = getattr(self.params, name)
+                if np.ndim(value) == 1 and np.size(value) == fr.num_cells:  # a law's output wins
+                    out.setdefault(f"fracture_{name}", np.array(value, dtype=float))
         return out
 
     def _law_reference(self, ref: ReferenceState, dx: np.ndarray | None):
@@ -503,6 +510,7 @@ def build(scene: Scene, *, quiet: bool = True, mdg: MixedDimensionalGrid | None 
         effects = fx.resolve(scene.effects.switches(), mdg.fracture.num_cells > 0)
     except fx.EffectError as err:
         raise SceneError(str(err), key="effects") from err
-    model = Model(scene=scene, mdg=mdg, effects=effects, params=Parameters.from_scene(scene), mesh_report=report)
+    model = Model(scene=scene, mdg=mdg, effects=effects, params=Parameters.from_scene(scene, mdg),
+                  mesh_report=report)
     model.timings["mesh"] = t_mesh
     return model

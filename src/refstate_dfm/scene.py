@@ -339,6 +339,82 @@ class Fracture:
     permeability: float = _spec(1e-10, _number(gt=0), "m^2")  # the "constant" law's value
     normal_stiffness: float = _spec(1e11, _number(gt=0), "Pa/m")  # Barton-Bandis k_n0
     max_closure: float = _spec(5e-4, _number(gt=0), "m")  # Barton-Bandis a_max
+    #: per-fracture values (``[[fracture.groups]]``, later groups win)
+    groups: tuple[FractureGroup, ...] = ()
+
+
+#: The per-fracture keys a ``[[fracture.groups]]`` entry (or a named column of the fracture
+#: file) may set; each is validated like the scalar of ``[fracture]``.
+FRACTURE_GROUP_KEYS = ("reference_aperture", "residual_aperture", "friction", "dilation_angle",
+                       "permeability", "normal_permeability", "normal_stiffness")
+
+
+@dataclass(frozen=True)
+class FractureGroup:
+    """Values for some input segments: selected by ``segments`` (0-based indices of the input
+    segments, as listed in ``fractures.segments`` or in the rows of the fracture file) or by
+    ``box = (xmin, ymin, xmax, ymax)`` (the segments with both input endpoints in the closed
+    box); ``values`` maps keys of :data:`FRACTURE_GROUP_KEYS` to numbers."""
+
+    segments: tuple[int, ...] | None = None
+    box: tuple[float, float, float, float] | None = None
+    values: dict[str, float] = field(default_factory=dict, hash=False)
+
+    def selects(self, segments: np.ndarray) -> np.ndarray:
+        """Boolean mask of the input ``segments`` (N, 4) this group selects."""
+        seg = np.asarray(segments, dtype=float).reshape(-1, 4)
+        mask = np.zeros(seg.shape[0], dtype=bool)
+        if self.segments is not None:
+            idx = np.asarray(self.segments, dtype=np.int64)
+            mask[idx[idx < seg.shape[0]]] = True
+        if self.box is not None:
+            x0, y0, x1, y1 = self.box
+            pts = seg.reshape(-1, 2, 2)
+            inside = (pts[..., 0] >= x0) & (pts[..., 0] <= x1) & (pts[..., 1] >= y0) & (pts[..., 1] <= y1)
+            mask |= inside.all(axis=1)
+        return mask
+
+    def to_dict(self) -> dict[str, Any]:
+        out: dict[str, Any] = {}
+        if self.segments is not None:
+            out["segments"] = list(self.segments)
+        if self.box is not None:
+            out["box"] = list(self.box)
+        out.update(self.values)
+        return out
+
+
+def _parse_fracture(raw: Mapping[str, Any]) -> Fracture:
+    values = _parse_simple(Fracture, raw, "fracture", extra=("groups",))
+    groups_raw = raw.get("groups", [])
+    if not isinstance(groups_raw, (list, tuple)):
+        raise _fail("fracture.groups", f"expected a list of tables [[fracture.groups]], got {_describe(groups_raw)}")
+    specs = {f.name: f.metadata["parse"] for f in fields(Fracture) if f.name in FRACTURE_GROUP_KEYS}
+    groups = []
+    for i, g in enumerate(groups_raw):
+        where = f"fracture.groups[{i}]"
+        if not isinstance(g, Mapping):
+            raise _fail(where, f"expected a table with segments or box and values, got {_describe(g)}")
+        _check_keys(g, ["segments", "box", *FRACTURE_GROUP_KEYS], where)
+        if ("segments" in g) == ("box" in g):
+            raise _fail(where, "give exactly one of segments = [i, ...] or box = [xmin, ymin, xmax, ymax]")
+        segs = box = None
+        if "segments" in g:
+            raw_segs = g["segments"]
+            if not isinstance(raw_segs, (list, tuple)) or not raw_segs:
+                raise _fail(f"{where}.segments", f"expected a non-empty list of segment indices, got "
+                                                 f"{_describe(raw_segs)}")
+            segs = tuple(_integer(ge=0)(v, f"{where}.segments[{k}]") for k, v in enumerate(raw_segs))
+        else:
+            box = _vector(4)(g["box"], f"{where}.box")
+            if box[0] > box[2] or box[1] > box[3]:
+                raise _fail(f"{where}.box", f"expected [xmin, ymin, xmax, ymax] with xmin <= xmax and "
+                                            f"ymin <= ymax, got {list(box)}")
+        vals = {k: specs[k](g[k], f"{where}.{k}") for k in FRACTURE_GROUP_KEYS if k in g}
+        if not vals:
+            raise _fail(where, f"sets none of {', '.join(FRACTURE_GROUP_KEYS)}")
+        groups.append(FractureGroup(segments=segs, box=box, values=vals))  # type: ignore[arg-type]
+    return Fracture(**values, groups=tuple(groups))
 
 
 @dataclass(frozen=True)
@@ -602,6 +678,11 @@ def _table_to_dict(name: str, obj: Any) -> dict[str, Any]:
             d["zones"] = [{"box": list(z.box), **{k: getattr(z, k) for k in ZONE_PROPERTIES
                                                   if getattr(z, k) is not None}} for z in obj.zones]
         return d
+    if name == "fracture":
+        d = {f.name: getattr(obj, f.name) for f in fields(obj) if f.name != "groups"}
+        if obj.groups:
+            d["groups"] = [g.to_dict() for g in obj.groups]
+        return d
     if name == "simulation":
         d = {"end_time": obj.end_time, "time_step": obj.time_step}
         if obj.injection is not None:
@@ -859,7 +940,8 @@ def _build(raw: Mapping[str, Any], *, base_dir: Path, path: Path | None) -> Scen
     effects = _parse_effects(_table(raw, "effects"), fractures.has_fractures)
     check_effects(effects, fractures.has_fractures)
     simple = {name: TABLES[name](**_parse_simple(TABLES[name], _table(raw, name), name))
-              for name in ("fracture", "fluid", "loads", "solver")}
+              for name in ("fluid", "loads", "solver")}
+    simple["fracture"] = _parse_fracture(_table(raw, "fracture"))
     simple["rock"] = _parse_rock(_table(raw, "rock"), domain)
     return Scene(
         domain=domain,

@@ -342,7 +342,11 @@ class Mechanics(Effect):
         if model.has_fractures:
             ops = model.operators["mechanics"]
             out["jump"] = (ops.jump @ ev.X["u_m"].val).reshape(-1, 2)
-            out["aperture_mech"] = np.asarray(ev.quantity("aperture_mech")[0].val)
+            a_mech = ev.quantity("aperture_mech")[0]
+            out["aperture_mech"] = np.asarray(a_mech.val)
+            if not ev.has("aperture_hydr"):  # no flow: the hydraulic aperture (2c) is still a field
+                a_hydr = model.laws.aperture_hydr(a_mech, a_res=ev.params.residual_aperture)
+                out["aperture_hydr"] = np.asarray(a_hydr.val)
 
     def scales(self, model) -> dict[str, np.ndarray | float]:
         return {"u": model.params.c, "u_m": model.params.c, "rigid": 1.0}

@@ -47,6 +47,11 @@ class FractureGrid:
     cell_nodes: np.ndarray  # (Nfc, 2)
     polyline: np.ndarray  # (Nfc,)
     on_boundary: np.ndarray  # (n,) bool: node lies on the outer boundary
+    #: provenance: the input segment (0-based, as in the scene's list or file) of each cell, and
+    #: the pairs (a, b) of input segments merged by cleaning; None when the grid was built
+    #: from a mesh without that information
+    segment: np.ndarray | None = None  # (Nfc,)
+    segment_merges: np.ndarray | None = None  # (k, 2)
     tangents: np.ndarray = field(init=False)
     normals: np.ndarray = field(init=False)
     cell_centers: np.ndarray = field(init=False)
@@ -242,13 +247,16 @@ class MixedDimensionalGrid:
         }
 
 
-def build_mdgrid(mesh, box, *, boundary_tol: float | None = None) -> MixedDimensionalGrid:
+def build_mdgrid(mesh, box, *, boundary_tol: float | None = None,
+                 fracture_segment: np.ndarray | None = None,
+                 segment_merges: np.ndarray | None = None) -> MixedDimensionalGrid:
     """Split a conforming triangle mesh along its fracture edges (see module docstring).
 
     ``mesh`` has ``points`` (Nn, 2), ``triangles`` (Nc, 3), ``fracture_edges`` (Nfe, 2) node
     pairs oriented along their polyline and ``fracture_polyline`` (Nfe,). Raises
     :class:`GridError` naming the fracture element that is not an interior triangle edge, or
-    the faces that lie on the boundary but not on the box.
+    the faces that lie on the boundary but not on the box. ``fracture_segment`` (Nfe,) and
+    ``segment_merges`` are the provenance stored on the fracture grid (see :class:`FractureGrid`).
     """
     points = np.asarray(mesh.points, dtype=float)[:, :2]
     g0 = Grid.from_cells(points, mesh.triangles)
@@ -337,8 +345,14 @@ def build_mdgrid(mesh, box, *, boundary_tol: float | None = None) -> MixedDimens
     fmap = np.full(nn, -1, dtype=np.int64)
     fmap[fnodes] = np.arange(fnodes.size)
     on_bnd = _on_box(x[fnodes], box, tol)
+    fseg = None
+    if fracture_segment is not None:
+        fseg = np.asarray(fracture_segment, dtype=np.int64).reshape(-1)
+        if fseg.shape[0] != nfc:
+            raise GridError(f"fracture_segment has {fseg.shape[0]} entries for {nfc} fracture elements")
+    merges = None if segment_merges is None else np.asarray(segment_merges, dtype=np.int64).reshape(-1, 2)
     fracture = FractureGrid(nodes=x[fnodes], mesh_node=fnodes, cell_nodes=fmap[fe], polyline=fpoly,
-                            on_boundary=on_bnd)
+                            on_boundary=on_bnd, segment=fseg, segment_merges=merges)
 
     # --- interface ----------------------------------------------------------------------
     hcell = np.repeat(np.arange(nc), 3)
