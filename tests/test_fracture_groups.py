@@ -178,3 +178,17 @@ def test_a_group_with_a_small_normal_permeability_blocks_the_flow_across_that_fr
     assert np.all(np.abs(np.diff(both)) < 0.6e6)  # a smooth drop
     assert first[0] > 0.99e6 and abs(first[1] - first[2]) < 0.01e6  # the drop sits at x = 3
     assert second[2] < 0.01e6 and abs(second[0] - second[1]) < 0.01e6  # ... at x = 7
+
+
+def test_export_writes_the_per_fracture_values_and_segments(tmp_path) -> None:
+    import meshio
+
+    extra = "[fracture]\nreference_aperture = 1.0e-4\n" + group("segments = [1]", reference_aperture=2.0e-4,
+                                                                friction=0.3)
+    model = build(load_scene_text(basin(extra, segments=TWO_45, hf=8.0)))
+    model.export(model.zero_reference(), tmp_path)
+    data = {k: np.asarray(v[0]) for k, v in meshio.read(tmp_path / "fractures.vtu").cell_data.items()}
+    seg = model.mdg.fracture.segment
+    np.testing.assert_array_equal(data["segment"], seg)
+    np.testing.assert_array_equal(data["fracture_reference_aperture"], np.asarray(APERTURES)[seg])
+    np.testing.assert_array_equal(data["fracture_friction"], np.where(seg == 1, 0.3, 0.6))

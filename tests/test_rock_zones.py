@@ -14,6 +14,7 @@ from lattice import lattice_mesh
 from refstate_dfm.equations.rock import rock_fields
 from refstate_dfm.grids.mdgrid import build_mdgrid
 from refstate_dfm.scene import SceneError
+from scenes import basin
 
 MU, LAM = 16.8e9, 19.73e9
 SCENE = """
@@ -137,3 +138,28 @@ def test_two_layer_permeability_contrast_1e8_flux_is_exact() -> None:
     vertical = np.abs(g.face_normals[:, 0]) > 0.99 * np.linalg.norm(g.face_normals, axis=1)
     qx = flux[vertical] / g.face_normals[vertical, 0]  # per unit length along x
     assert np.allclose(qx, q, rtol=1e-6), (qx.min(), qx.max(), q)
+
+
+def test_zones_set_porosity_and_biot_alpha_per_cell() -> None:
+    """Issue 14: [[rock.zones]] set porosity and Biot alpha too. The deep test scene with a lower
+    zone of porosity 0.2 and alpha 0.5: the Biot operators carry alpha per cell, phi0 ("given")
+    is the zone's porosity on its cells at X0, and with reference_porosity = "stress" phi0 is
+    eq. (3d) with the per-cell alpha, porosity and 1/M."""
+    zone = "[[rock.zones]]\nbox = [0.0, -3100.0, 100.0, -3050.0]\nporosity = 0.2\nbiot_alpha = 0.5\n"
+    model = rd.build(rd.load_scene_text(basin(zone)))
+    y = model.mdg.matrix.cell_centers[:, 1]
+    lower = y <= -3050.0
+    np.testing.assert_array_equal(model.operators["biot"].alpha, np.where(lower, 0.5, 1.0))
+    init = model.initialize()
+    assert init.converged, init.stop_reason
+    f = model.fields(init.reference)
+    np.testing.assert_allclose(f["porosity"], np.where(lower, 0.2, 0.0136), rtol=0, atol=1e-15)
+    stress = rd.build(rd.load_scene_text(basin(zone + '[rock]\nreference_porosity = "stress"')), mdg=model.mdg)
+    init = stress.initialize()
+    assert init.converged, init.stop_reason
+    f = stress.fields(init.reference)
+    r = stress.rock
+    expected = (r.porosity + r.biot_alpha ** 2 / r.drained_bulk_modulus * (f["stress"][:, 0] + f["stress"][:, 1])
+                + f["pressure"] * stress.minv)
+    np.testing.assert_allclose(f["porosity"], expected, rtol=1e-12)
+    assert np.ptp(stress.minv) > 0  # 1/M = (alpha - phi)(1 - alpha)/K_dr differs between the zones

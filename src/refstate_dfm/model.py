@@ -197,7 +197,7 @@ class Model:
         if law.accepts is not None and "sigma0" not in law.accepts:
             return law(p.porosity)  # e.g. "given": no reference stress needed
         X0 = self.state_values(ref)
-        alpha = self.scene.rock.biot_alpha
+        alpha = self.rock.biot_alpha
         if "cell_stress" in self._contributions:
             sigma0 = self.total("cell_stress", X0, True).reshape(-1, 3)
         else:  # no mechanics: a rigid skeleton, no stress, no coupling (alpha = 0, 1/M = 0)
@@ -465,7 +465,15 @@ class Model:
 
         f = self.fields(ref, dx)
         cell = {k: f[k] for k in MATRIX_FIELDS if k in f}
-        frac = {k: f[k] for k in FRACTURE_FIELDS if k in f} if self.has_fractures else None
+        frac = None
+        if self.has_fractures:
+            frac = {k: f[k] for k in FRACTURE_FIELDS if k in f}
+            # the per-fracture values in use ([[fracture.groups]], file columns) and their segment
+            frac.update({k: v for k, v in f.items() if k.startswith("fracture_") and k not in frac
+                         and k != "fracture_cell_centers" and np.ndim(v) == 1})
+            segment = getattr(self.mdg.fracture, "segment", None)
+            if segment is not None:
+                frac["segment"] = np.asarray(segment)
         return write_mdgrid(self.mdg, out_dir, cell_data=cell, fracture_data=frac)
 
     def dofs(self) -> dict[str, int]:

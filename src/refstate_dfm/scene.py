@@ -303,18 +303,21 @@ class Rock:
 
 
 #: The matrix properties a ``[[rock.zones]]`` entry may set.
-ZONE_PROPERTIES = ("shear_modulus", "lame_lambda", "permeability")
+ZONE_PROPERTIES = ("shear_modulus", "lame_lambda", "permeability", "porosity", "biot_alpha")
 
 
 @dataclass(frozen=True)
 class RockZone:
     """A box ``[xmin, ymin, xmax, ymax]`` of the domain whose cells (by centre) take their own
-    ``shear_modulus``, ``lame_lambda`` and/or ``permeability``; unset properties keep [rock]'s."""
+    ``shear_modulus``, ``lame_lambda``, ``permeability``, ``porosity`` and/or ``biot_alpha``;
+    unset properties keep [rock]'s."""
 
     box: tuple[float, float, float, float] = _spec((0.0, 0.0, 0.0, 0.0), _vector(4), "m")
     shear_modulus: float | None = _spec(None, _number(gt=0), "Pa")
     lame_lambda: float | None = _spec(None, _number(gt=0), "Pa")
     permeability: float | None = _spec(None, _number(gt=0), "m^2")
+    porosity: float | None = _spec(None, _number(gt=0, lt=1), "-")
+    biot_alpha: float | None = _spec(None, _number(ge=0, le=1), "-")
 
     def contains(self, points: np.ndarray) -> np.ndarray:
         """Boolean mask of the (n, 2) ``points`` inside the closed box."""

@@ -30,7 +30,7 @@ A new effect is one module: a subclass of :class:`Effect` registered with :func:
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
@@ -83,10 +83,6 @@ class Evaluation:
         """Add ``term`` to the rows of ``equation`` (created by the first term)."""
         cur = self.eqs.get(equation)
         self.eqs[equation] = term if cur is None else cur + term
-
-    def set(self, equation: str, term) -> None:
-        """Replace ``equation`` (a term that holds an equation, e.g. the decoupled first guess)."""
-        self.eqs[equation] = term
 
     def quantity(self, name: str):
         """The value of a provided quantity (cached per evaluation); KeyError if nobody provides it."""
@@ -306,16 +302,16 @@ def layout(parts: list[Effect] | tuple[str, ...], mdg: MixedDimensionalGrid, cou
     return out[0], out[1]
 
 
-@dataclass
 class Providers(dict):
-    """Quantity name -> function(Evaluation); registered by the effects at setup."""
+    """Quantity name -> function(Evaluation), registered by the effects at setup; ``owners``
+    records which effect provides each (a quantity has one provider)."""
 
-    owners: dict[str, str] = field(default_factory=dict)
+    def __init__(self) -> None:
+        super().__init__()
+        self.owners: dict[str, str] = {}
 
     def provide(self, name: str, fn, owner: str) -> None:
         if name in self:
             raise EffectError(f"quantity {name!r} is provided by both {self.owners[name]!r} and {owner!r}")
         self[name] = fn
         self.owners[name] = owner
-
-    __hash__ = None  # type: ignore[assignment]

@@ -335,7 +335,7 @@ class Mechanics(Effect):
         dp = ev.v["p"].val if "p" in ev.v else np.zeros(g.num_cells)
         d_press = (model.total("cell_stress", {"p": dp}, False, only="poromechanics").reshape(-1, 3)
                    if "poromechanics" in model.couplings else None)
-        alpha = model.scene.rock.biot_alpha if "poromechanics" in model.couplings else 0.0
+        alpha = model.rock.biot_alpha if "poromechanics" in model.couplings else 0.0
         out["displacement"] = ev.X["u"].val.reshape(-1, 2).copy()
         out["stress"] = np.asarray(model.laws.stress(d_strain.reshape(-1, 3), sigma0=sigma0.reshape(-1, 3),
                                                      alpha=alpha, dp=dp, pressure_stress=d_press))

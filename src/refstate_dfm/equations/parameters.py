@@ -56,7 +56,12 @@ class Parameters:
         per_fracture = {key: getattr(f, key) for key in PER_FRACTURE_KEYS}
         if mdg is not None:
             per_fracture.update(fracture_cell_values(scene, mdg))
-        return cls(biot_alpha=r.biot_alpha, porosity=r.porosity, t_char=s.characteristic_traction,
+        porosity = r.porosity
+        if mdg is not None and any(z.porosity is not None for z in r.zones):  # [[rock.zones]] porosity
+            from .rock import rock_fields
+
+            porosity = rock_fields(r, mdg.matrix.cell_centers).porosity
+        return cls(biot_alpha=r.biot_alpha, porosity=porosity, t_char=s.characteristic_traction,
                    c=default_contact_constant(e, length, s.characteristic_traction, s.contact_constant_scale),
                    max_closure=f.max_closure, **per_fracture)
 

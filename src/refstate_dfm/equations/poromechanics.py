@@ -26,7 +26,7 @@ class Poromechanics(Coupling):
     summary = "Biot: pressure force in (4e)/(4f), alpha div u and K_cons p in the porosity (3c), 1/M"
 
     def configure(self, model) -> None:
-        alpha = model.scene.rock.biot_alpha
+        alpha = model.rock.biot_alpha  # per cell ([[rock.zones]])
 
         def discretize(g, stiffness, bc):
             model.operators["biot"] = biot(g, stiffness, alpha, bc)
@@ -39,9 +39,9 @@ class Poromechanics(Coupling):
         bal = model.operators["balance"]
         mom, force = bal.rows(b.grad_p)
         model.operators["biot_rows"] = (mom, force)
-        rock = model.scene.rock
+        rock = model.rock  # per cell ([[rock.zones]])
         model.config["biot_modulus_inv"] = biot_modulus_inverse(rock.biot_alpha, rock.porosity,
-                                                                 model.rock.drained_bulk_modulus)
+                                                                 rock.drained_bulk_modulus)
         model.providers.provide("volumetric", _volumetric, self.name)
         model.contribute("cell_stress", lambda m, X, with_bc: b.stress_cell_pressure @ X["p"] if "p" in X
                          else np.zeros(3 * m.mdg.matrix.num_cells), self.name)

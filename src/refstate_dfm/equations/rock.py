@@ -10,11 +10,14 @@ from ..scene import ZONE_PROPERTIES, Rock
 
 @dataclass(frozen=True)
 class RockFields:
-    """Per-cell shear modulus, Lame lambda (Pa) and isotropic permeability (m^2)."""
+    """Per-cell shear modulus, Lame lambda (Pa), isotropic permeability (m^2), porosity (phi0, or
+    phi_ref with a stress-based reference porosity law) and Biot coefficient."""
 
     shear_modulus: np.ndarray
     lame_lambda: np.ndarray
     permeability: np.ndarray
+    porosity: np.ndarray
+    biot_alpha: np.ndarray
 
     @property
     def drained_bulk_modulus(self) -> np.ndarray:
