@@ -295,6 +295,13 @@ class Model:
         where = self.equations.describe(np.array([worst])) if r.size else ""
         return (float(np.sqrt(np.mean(r**2))) if r.size else 0.0), tol, where
 
+    def equilibrium_obstructions(self, params: Parameters | None = None) -> list:
+        """The matrix blocks that no admissible contact traction can hold under the full loads
+        (a necessary condition of equilibrium, ``equations/equilibrium.py``); [] if none."""
+        from .equations.equilibrium import block_obstructions
+
+        return block_obstructions(self, params)
+
     def pressure_step_limit(self, ref: ReferenceState, d: np.ndarray) -> object | None:
         """The flow's line-search constraint on the pressures (``Flow.step_limit``); None without flow."""
         return self.part("flow").step_limit(self, ref, d) if self.flow else None

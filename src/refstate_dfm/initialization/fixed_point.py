@@ -276,6 +276,11 @@ def initialize(model: InitializableModel, *, method: str | None = None, toleranc
                 res = model.solve_step(ref, step_dt, params=replace(params, load_factor=load), options=opts)
                 break
             except NewtonError as e:
+                blocked = _no_equilibrium(model, params, e, ctl.cuts)
+                if blocked:  # no step cut can help: stop now, naming the blocks
+                    result.reference, result.failure, result.failure_cuts = ref, e, ctl.cuts
+                    result.stop_reason = f"no_equilibrium: in iteration {n}, {blocked} (Newton: {e.reason})"
+                    return result
                 if not ctl.cut():
                     result.reference = ref
                     result.failure, result.failure_cuts = e, max_cuts
@@ -368,6 +373,12 @@ def _naive(model: InitializableModel, tol: float, nmax: int, ctl: StepControl, o
                 res = model.solve_step(ref, step_dt, dx_prev=dx, params=params, dx_guess=guess, options=opts)
                 break
             except NewtonError as e:
+                blocked = _no_equilibrium(model, params, e, ctl.cuts)
+                if blocked:
+                    out.failure, out.failure_cuts = e, ctl.cuts
+                    out.stop_reason = f"no_equilibrium: in step {n}, {blocked} (Newton: {e.reason})"
+                    out.reference = _naive_reference(model, ref, dx)
+                    return out
                 if not ctl.cut():
                     out.failure, out.failure_cuts = e, ctl.max_cuts
                     out.stop_reason = (f"newton_failed ({e.reason}) in step {n} after {ctl.max_cuts} step cuts "
@@ -410,6 +421,18 @@ def _naive(model: InitializableModel, tol: float, nmax: int, ctl: StepControl, o
         out.stop_reason = f"max_iterations: {nmax} steps without reaching equilibrium{rest}"
     out.reference = _naive_reference(model, ref, dx)
     return out
+
+
+def _no_equilibrium(model: InitializableModel, params, error: NewtonError, cuts: int) -> str:
+    """After the first Newton failure of a step: the blocks no admissible contact traction can
+    hold under the full load (``equations/equilibrium.py``), described; "" if none (or the model
+    has no such check). Checked once per step (at its first failure), before any step cut."""
+    check = getattr(model, "equilibrium_obstructions", None)
+    if check is None or cuts > 0:
+        return ""
+    blocks = check(replace(params, load_factor=1.0))
+    return "; ".join(b.describe() for b in blocks[:5]) + (f"; and {len(blocks) - 5} more blocks"
+                                                           if len(blocks) > 5 else "")
 
 
 def _naive_reference(model: InitializableModel, zero: ReferenceState, dx: np.ndarray) -> ReferenceState:

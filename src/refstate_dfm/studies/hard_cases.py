@@ -40,6 +40,7 @@ FEATURES: dict[str, str] = {
     "rigid_modes": "rigid-mode Lagrange multipliers for traction boundaries",
     "floating_block_detection": "detection of blocks cut out by fractures (equations.mechanics.floating_blocks)",
     "initial_guess": "the closed start lambda = (0, -1) from a stress-free state",
+    "equilibrium_check": "the per-block admissibility check (equations/equilibrium.py) after a Newton failure",
     "at_rest_check": "the initializer's stopping rule: max-norm increment and the at-rest residual of G at X0",
     "none": "nothing special: the plain semi-smooth Newton and fixed point",
 }
@@ -380,11 +381,13 @@ _CASES: list[HardCase] = [
     HardCase(
         "zero_friction_through_going",
         "a fracture through the whole box with friction 0 under traction boundaries and shear on it",
-        "no static equilibrium exists: the two blocks slide without bound; Newton must stop and name the cells",
+        "no static equilibrium exists: the two blocks slide without bound; the initializer must say so "
+        "after the first Newton failure, naming the blocks and their polylines, without step cuts "
+        "(before: 'cycling' after 1 cut, naming cells only)",
         merge(MECH, {"fractures": {"segments": [[0.0, 3.0, 10.0, 7.0]]}, "fracture": {"friction": 0.0},
                      "solver": {"max_newton_iterations": 25}, "initialization": {"max_step_cuts": 1}}),
-        "cycling_guard",
-        Expect("stops", "cycling", r"cell \d+: (stick|slip|open)>"),
+        "equilibrium_check",
+        Expect("stops", "no_equilibrium", r"block \d+ \(bounded by polylines \[0\].*cannot be held"),
     ),
     HardCase(
         "floating_block",
