@@ -7,14 +7,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from refstate_dfm.data import salt_cove
 from refstate_dfm.geometry import NetworkError, read_network_csv
 from refstate_dfm.geometry.network import read_network_table
 from refstate_dfm.model import build
 from refstate_dfm.scene import SceneError, load_scene_text
 from scenes import basin
 from test_fracture_groups import APERTURES, TWO_45, check_at_rest_with_per_fracture_apertures, group
-
-DATA = Path("/work/shared/data")
 
 
 def write(tmp_path: Path, text: str, name: str = "net.csv") -> Path:
@@ -44,11 +43,11 @@ def test_header_names_columns_after_the_segment(tmp_path) -> None:
 
 @pytest.mark.parametrize("name", ["salt_cove_fractures.csv", "salt_cove_fractures_vertical.csv"])
 def test_the_plain_format_keeps_working(name) -> None:
-    if not (DATA / name).is_file():
-        pytest.skip(f"{DATA / name} not available")
-    box, seg, cols = read_network_table(DATA / name)
+    path = salt_cove(vertical=name.endswith("vertical.csv"))  # the data lookup: fails, not skips, without it
+    assert path.name == name
+    box, seg, cols = read_network_table(path)
     assert cols == {}
-    box2, seg2 = read_network_csv(DATA / name)
+    box2, seg2 = read_network_csv(path)
     np.testing.assert_array_equal(box, box2)
     np.testing.assert_array_equal(seg, seg2)
     assert seg.shape[0] > 100

@@ -24,7 +24,7 @@ from .constitutive.laws import QUANTITIES, LawSet
 from .constitutive.reference import ReferenceState
 from .equations import effects as fx
 from .equations.dofs import stack
-from .equations.mechanics import floating_blocks
+from .equations.mechanics import floating_blocks_note
 from .equations.parameters import Parameters
 from .equations.rock import rock_fields
 from .grids.mdgrid import MixedDimensionalGrid
@@ -192,18 +192,9 @@ class Model:
         """phi0 by the law ``rock.reference_porosity`` names: ``"given"`` (the in-situ value
         ``rock.porosity``) or ``"stress"``, eq. (3d) phi_ref + alpha^2/K_dr tr(sigma0) + p0/M with
         sigma0, p0 of the reference state (as ``"given"`` without mechanics)."""
-        p = self.params if p is None else p
-        law = self.laws.reference_porosity
-        if law.accepts is not None and "sigma0" not in law.accepts:
-            return law(p.porosity)  # e.g. "given": no reference stress needed
-        X0 = self.state_values(ref)
-        alpha = self.rock.biot_alpha
-        if "cell_stress" in self._contributions:
-            sigma0 = self.total("cell_stress", X0, True).reshape(-1, 3)
-        else:  # no mechanics: a rigid skeleton, no stress, no coupling (alpha = 0, 1/M = 0)
-            sigma0, alpha = np.zeros((self.mdg.matrix.num_cells, 3)), 0.0
-        return law(p.porosity, alpha=alpha, bulk_modulus=self.rock.drained_bulk_modulus,
-                   sigma0=sigma0, p0=X0["p"] if self.flow else 0.0, biot_modulus_inv=self.minv)
+        from .equations.flow import reference_porosity
+
+        return reference_porosity(self, ref, self.params if p is None else p)
 
     # ------------------------------------------------------------------ residual
     def evaluation(self, dx: np.ndarray, dx_prev: np.ndarray, ref: ReferenceState, dt: float,
@@ -245,15 +236,7 @@ class Model:
         """Nondimensional increments (each effect scales its own unknowns: displacements by c,
         pressures by 1/t_char, interface fluxes by their value for a t_char pressure drop over
         a_res/2, tractions by 1)."""
-        s = self.unknowns.zeros()
-        for part in self.parts:
-            for k, val in part.scales(self).items():
-                if k in s:
-                    s[k][:] = val
-        for v in s.values():
-            if not np.all(v):  # an unknown no effect scales keeps scale 1
-                v[v == 0.0] = 1.0
-        return self.unknowns.join(s)
+        return fx.increment_scale(self)
 
     def newton_options(self) -> NewtonOptions:
         """Newton options of ``[solver]`` (tolerances, iterations, line_search, freeze_after); the
@@ -343,11 +326,7 @@ class Model:
     def initial_guess(self, dx_prev: np.ndarray, ref: ReferenceState) -> np.ndarray:
         """dX_prev, adjusted by the effects (``Effect.first_guess``; e.g. closed fractures from a
         stress-free start, ``equations/contact.py``)."""
-        guess = self.unknowns.split(dx_prev.copy())
-        prev = self.unknowns.split(dx_prev)
-        for part in self.parts:
-            part.first_guess(self, guess, ref, prev)
-        return self.unknowns.join(guess)
+        return fx.first_guess(self, dx_prev, ref)
 
     def contact_states(self, dx, dx_prev, ref: ReferenceState, params: Parameters | None = None) -> np.ndarray | None:
         """0 open / 1 stick / 2 slip per fracture cell (None without contact)."""
@@ -363,11 +342,7 @@ class Model:
         return self._blocks_note(self.unknowns.describe(idx))
 
     def _blocks_note(self, text: str) -> str:
-        if self.mech and self.has_fractures:
-            blocks = floating_blocks(self.mdg)
-            if blocks.size:
-                text += f" (blocks {blocks[:10].tolist()} are cut out by fractures and held only by contact)"
-        return text
+        return floating_blocks_note(self.mdg, text) if self.mech and self.has_fractures else text
 
     # ------------------------------------------------------------------ output
     def state_values(self, ref: ReferenceState, dx: np.ndarray | None = None) -> dict[str, np.ndarray]:

@@ -41,6 +41,13 @@ def gap(jump_t, jump_t0=0.0, g0=0.0, dilation_angle=0.0, dim: int = 1):
     return mag * float(np.tan(dilation_angle)) + g0
 
 
+def gap_reference(lambda0_n, a_mech0):
+    """The gap reference g0 of (2b) for a measured aperture: a_mech,0 on cells closed in the
+    reference (lambda0_n < 0), 0 on open ones, so that a closed cell is at rest at X0 with
+    a_mech = a_mech,0 (a_mech - g = [u - u0]_n); docs/initialization.md "Measured apertures"."""
+    return np.where(np.asarray(lambda0_n) < 0.0, a_mech0, 0.0)
+
+
 def aperture_hydr(a_mech, a_res):
     """Hydraulic aperture a_hydr = a_res + max(a_mech, 0) (eq. (2c)).
 

@@ -17,6 +17,7 @@ import scipy.sparse as sps
 
 from ..ad import AdArray
 from ..constitutive.contact import contact_state, normal_complementarity
+from ..constitutive.fracture import gap_reference
 from .effects import FRACTURE, Effect, Evaluation, Var, _register_builtin
 
 
@@ -79,7 +80,7 @@ class Contact(Effect):
         lam_n = n_sel @ ev.X["lambda"]
         lam0_n = n_sel @ ev.ref.get("lambda", m.unknowns.size("lambda"))
         theta = p.dilation_angle if m.config["dilation"] else 0.0
-        g0 = np.where(lam0_n < 0.0, p.reference_aperture, 0.0)
+        g0 = gap_reference(lam0_n, p.reference_aperture)
         gap = m.laws.gap(t_sel @ jump, g0=g0, dilation_angle=theta, traction_n=lam_n * (-p.t_char),
                          traction_n0=lam0_n * (-p.t_char), normal_stiffness=p.normal_stiffness,
                          max_closure=p.max_closure)

@@ -30,7 +30,7 @@ from .dilation import DILATION
 from .dofs import stack
 from .friction import FRICTION, TANGENTIAL_FORMS
 from .loads import MechanicsLoads
-from .mechanics import MECHANICS, MechanicsOperators, floating_blocks, reject_floating_blocks
+from .mechanics import MECHANICS, MechanicsOperators, floating_blocks_note, reject_floating_blocks
 from .parameters import Parameters
 
 __all__ = ["ContactMechanics", "ContactParameters", "default_contact_constant"]
@@ -164,21 +164,11 @@ class ContactMechanics:
         return self._solver
 
     def initial_guess(self, dx_prev: np.ndarray, x0: np.ndarray) -> np.ndarray:
-        guess = self.unknowns.split(dx_prev.copy())
-        ref = ReferenceState(values=self.unknowns.split(x0))
-        prev = self.unknowns.split(dx_prev)
-        for part in self.parts:
-            part.first_guess(self, guess, ref, prev)
-        return self.unknowns.join(guess)
+        return fx.first_guess(self, dx_prev, ReferenceState(values=self.unknowns.split(x0)))
 
     def increment_scale(self) -> np.ndarray:
         """Nondimensionalizes the Newton increment (the effects' scales: displacements by c, lambda by 1)."""
-        s = self.unknowns.zeros()
-        for part in self.parts:
-            for k, val in part.scales(self).items():
-                if k in s:
-                    s[k][:] = val
-        return self.unknowns.join(s)
+        return fx.increment_scale(self)
 
     def describe_equations(self, indices: np.ndarray) -> str:
         return self._with_blocks(self.equations.describe(indices))
@@ -187,10 +177,7 @@ class ContactMechanics:
         return self._with_blocks(self.unknowns.describe(indices))
 
     def _with_blocks(self, text: str) -> str:
-        blocks = floating_blocks(self.mdg)
-        if blocks.size:
-            text += f" (blocks {blocks[:10].tolist()} are cut out by fractures and held only by contact)"
-        return text
+        return floating_blocks_note(self.mdg, text)
 
     def zeros(self) -> np.ndarray:
         return np.zeros(self.unknowns.total)

@@ -275,6 +275,29 @@ def operators_needed(effects: tuple[str, ...], has_fractures: bool = True) -> se
     return ops
 
 
+def increment_scale(model) -> np.ndarray:
+    """Newton's nondimensional increments y = D dX of ``model`` (a model of effects: ``parts``,
+    ``unknowns``): each effect scales its own unknowns (``Effect.scales``); an unknown no effect
+    scales keeps scale 1."""
+    s = model.unknowns.zeros()
+    for part in model.parts:
+        for k, val in part.scales(model).items():
+            if k in s:
+                s[k][:] = val
+    for v in s.values():
+        v[v == 0.0] = 1.0
+    return model.unknowns.join(s)
+
+
+def first_guess(model, dx_prev: np.ndarray, ref: ReferenceState) -> np.ndarray:
+    """Newton's start of a step: dX_prev, adjusted by the effects (``Effect.first_guess``)."""
+    guess = model.unknowns.split(dx_prev.copy())
+    prev = model.unknowns.split(dx_prev)
+    for part in model.parts:
+        part.first_guess(model, guess, ref, prev)
+    return model.unknowns.join(guess)
+
+
 def layout(parts: list[Effect] | tuple[str, ...], mdg: MixedDimensionalGrid, counts: dict[str, int] | None = None
            ) -> tuple[DofMap, DofMap]:
     """(unknowns, equations) of the active effects ``parts`` (objects or names) on ``mdg``, in their

@@ -604,6 +604,24 @@ def _aperture_hydr(ev: Evaluation):
         _val(laws.aperture_hydr(a_prev, a_res=p.residual_aperture)))
 
 
+def reference_porosity(model, ref, p):
+    """phi0 by the law ``rock.reference_porosity`` names (3d): ``"given"`` needs nothing else;
+    the stress-based laws get sigma0 (the cell stress of X0, summed over the effects that
+    contribute to it), p0 and the per-cell alpha, K_dr and 1/M. Without mechanics: a rigid
+    skeleton, no stress, no coupling (alpha = 0, 1/M = 0)."""
+    law = model.laws.reference_porosity
+    if law.accepts is not None and "sigma0" not in law.accepts:
+        return law(p.porosity)
+    X0 = model.state_values(ref)
+    alpha = model.rock.biot_alpha
+    try:
+        sigma0 = model.total("cell_stress", X0, True).reshape(-1, 3)
+    except KeyError:  # nothing contributes a stress: no mechanics
+        sigma0, alpha = np.zeros((model.mdg.matrix.num_cells, 3)), 0.0
+    return law(p.porosity, alpha=alpha, bulk_modulus=model.rock.drained_bulk_modulus, sigma0=sigma0,
+               p0=X0.get("p", 0.0), biot_modulus_inv=model.minv)
+
+
 def _porosity(ev: Evaluation):
     """phi (law (3c)) around phi0 (law (3d)) now and at the previous step; the volumetric terms
     come from the poromechanics coupling when the mechanics is on (else zero)."""

@@ -166,6 +166,14 @@ def floating_blocks(mdg: MixedDimensionalGrid) -> np.ndarray:
     return np.setdiff1d(np.arange(mdg.num_blocks), touching)
 
 
+def floating_blocks_note(mdg: MixedDimensionalGrid, text: str) -> str:
+    """``text`` (a solver message naming rows or unknowns) with the blocks that only contact holds."""
+    blocks = floating_blocks(mdg)
+    if blocks.size:
+        text += f" (blocks {blocks[:10].tolist()} are cut out by fractures and held only by contact)"
+    return text
+
+
 def reject_floating_blocks(mdg: MixedDimensionalGrid) -> None:
     """Raise :class:`MechanicsSetupError` naming the blocks that only contact could hold (for
     models whose fractures are traction-free: contact off)."""
@@ -194,9 +202,9 @@ def traction_load(mdg: MixedDimensionalGrid, stress: np.ndarray, faces: np.ndarr
 
 
 __all__ = ["MechanicsOperators", "MechanicsSetupError", "build_mechanics_operators", "mechanics_bc",
-           "rigid_mode_constraints", "floating_blocks", "reject_floating_blocks", "rigid_constraints",
-           "traction_load", "normal_tangent_basis", "BalanceOperators", "build_balance_operators", "Mechanics",
-           "MECHANICS"]
+           "rigid_mode_constraints", "floating_blocks", "floating_blocks_note", "reject_floating_blocks",
+           "rigid_constraints", "traction_load", "normal_tangent_basis", "BalanceOperators",
+           "build_balance_operators", "Mechanics", "MECHANICS"]
 
 
 @dataclass(frozen=True, eq=False)
