@@ -104,8 +104,9 @@ def test_the_model_calls_every_law_and_reports_what_they_return(spies) -> None:
     assert set(model.laws.names().values()) == {"spy"}
     init = model.initialize(max_iterations=3)
     for q in QUANTITIES:
-        if q != "matrix.stress":
+        if q not in ("matrix.stress", "fluid.viscosity"):  # mu(T): only with the thermal effect (below)
             assert calls[q], f"the residual never called the {q} law"
+    assert not calls["fluid.viscosity"]
     for v in calls.values():
         v.clear()
     f = model.fields(init.reference)
@@ -119,6 +120,18 @@ def test_the_model_calls_every_law_and_reports_what_they_return(spies) -> None:
     np.testing.assert_array_equal(f["porosity"], value(calls["matrix.porosity"][-1]))
     np.testing.assert_array_equal(f["aperture_hydr"], value(calls["fracture.aperture_hydr"][-1]))
     np.testing.assert_array_equal(f["fracture_permeability"], value(calls["fracture.permeability"][-1]))
+
+
+def test_the_thermal_effect_calls_the_viscosity_law(spies) -> None:
+    """With the thermal effect the flow's mobility takes mu(T) from the scene's viscosity law."""
+    calls, names = spies
+    for v in calls.values():
+        v.clear()
+    model = build(load_scene_text(SCENE, overrides={**names, "effects.thermal": True}))
+    res = model.solve_step(model.zero_reference().updated(model.reference_guess()), 3.15e7)
+    assert res.converged
+    assert calls["fluid.viscosity"], "the residual never called the fluid.viscosity law"
+    assert calls["fluid.density"] and calls["fluid.mobility"]
 
 
 def test_the_spied_model_equals_the_default_one(spies) -> None:

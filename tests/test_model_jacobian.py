@@ -184,15 +184,15 @@ class _MutatedFluid:
     def __getattr__(self, name):
         return getattr(self.fluid, name)
 
-    def density(self, p):
-        rho = self.fluid.density(p)
+    def density(self, p, T=None):
+        rho = self.fluid.density(p, T)
         if isinstance(p, AdArray):
             c = self.fluid.compressibility * self.factor
             return p.apply(rho.val, c * rho.val)
         return rho
 
-    def mobility(self, p):
-        return self.density(p) * (1.0 / self.fluid.viscosity)
+    def mobility(self, p, T=None):
+        return self.density(p, T) * (1.0 / self.fluid.viscosity)
 
 
 def _block_report(m, jac: np.ndarray, fd: np.ndarray) -> list[tuple[str, str, float, float]]:

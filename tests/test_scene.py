@@ -552,7 +552,7 @@ def test_to_dict_round_trip_and_json():
     assert scene_from_dict(d) == s
     assert scene_from_dict(json.loads(json.dumps(d))).to_dict() == d
     assert d["boundary"]["left"] == {"mechanics": {"displacement": [0.0, 0.0]},
-                                     "flow": {"pressure": 1.0e6}}
+                                     "flow": {"pressure": 1.0e6}, "heat": "temperature"}
     assert d["initialization"]["schedule"] == {"fracture.friction": [0.0, 0.0, 0.0, 0.6]}
     assert d["simulation"]["injection"] == {"point": [480.0, -3500.0], "rate": 1.0e-3}
     assert "simulation" not in load_scene_text("").to_dict()
@@ -593,3 +593,24 @@ def test_positive_keys_accept_exactly_positive_values(key, value):
 def test_override_values_survive_text_parsing(x):
     key, value = parse_override(f"loads.hydrostatic_datum={x!r}")
     assert key == "loads.hydrostatic_datum" and math.isclose(float(value), x, rel_tol=0, abs_tol=0)
+
+
+def test_flow_flux_and_heat_boundary_conditions():
+    """`flow = { flux = u }` (inflow velocity) and the thermal `heat` conditions parse, round-trip and
+    name the key when wrong."""
+    from refstate_dfm.scene import HeatBC
+
+    s = load_scene_text("[boundary]\nheat = \"insulated\"\n[boundary.left]\nflow = { flux = 2.5 }\n"
+                        "heat = { temperature = 350.0 }\n[boundary.bottom]\nheat = { heat_flux = 0.08 }")
+    assert s.boundary.left.flow == FlowBC("flux", 2.5)
+    assert s.boundary.left.heat == HeatBC("temperature", 350.0)
+    assert s.boundary.bottom.heat == HeatBC("heat_flux", 0.08)
+    assert s.boundary.top.heat == HeatBC("insulated")
+    assert scene_from_dict(s.to_dict()) == s
+    for text, key in [("[boundary.left]\nflow = { fluxx = 1.0 }", "boundary.left.flow"),
+                      ("[boundary.left]\nflow = { flux = \"fast\" }", "boundary.left.flow.flux"),
+                      ("[boundary]\nheat = \"cold\"", "boundary.heat"),
+                      ("[boundary.top]\nheat = { temperature = -4.0 }", "boundary.top.heat.temperature")]:
+        with pytest.raises(SceneError) as err:
+            load_scene_text(text)
+        assert err.value.key == key, (text, err.value.key, str(err.value))

@@ -53,9 +53,9 @@ class ModelOperators(TypedDict, total=False):
     body_force_rows: np.ndarray  # the weight in the momentum rows (gravity)
 
 #: Fields written to matrix.vtu / fractures.vtu by :meth:`Model.export`.
-MATRIX_FIELDS = ("displacement", "stress", "pressure", "porosity")
+MATRIX_FIELDS = ("displacement", "stress", "pressure", "porosity", "temperature", "thermal_stress")
 FRACTURE_FIELDS = ("jump", "traction", "aperture_mech", "aperture_hydr", "contact_state", "fracture_pressure",
-                   "fracture_permeability", "fracture_tangent", "fracture_normal")
+                   "fracture_permeability", "fracture_tangent", "fracture_normal", "fracture_temperature")
 
 
 def scene_laws(scene: Scene) -> LawSet:
@@ -170,11 +170,18 @@ class Model:
         return out
 
     # ------------------------------------------------------------------ references
-    def zero_reference(self) -> ReferenceState:
-        """The stress-free reference X0 = 0 with the scene's boundary data."""
+    def zero_reference(self, stress_free: bool = False) -> ReferenceState:
+        """X0 = 0. Its mechanical boundary data (``bc_mechanics``, what the porosity's discrete
+        div(u - u0) takes increments of): unspecified (None: the scene's loads) by default, zero
+        with ``stress_free`` (the laws expanded around the unloaded state: the naive method)."""
         return ReferenceState(values={n: np.zeros(s) for n, s in zip(self.unknowns.names, self.unknowns.sizes)},
-                              bc_mechanics=None if self.mech_loads is None else self.mech_loads.values.copy(),
+                              bc_mechanics=self.boundary_data(0.0) if stress_free else None,
                               bc_flow=None if self.flow_bc is None else self.flow_bc.values.copy())
+
+    def boundary_data(self, load_factor: float = 1.0) -> np.ndarray | None:
+        """The mechanical boundary data at ``load_factor`` (what a state computed at that load
+        belongs to, ``ReferenceState.bc_mechanics``); None without mechanics."""
+        return None if self.mech_loads is None else self.mech_loads.values * float(load_factor)
 
     def hydrostatic_state(self) -> dict[str, np.ndarray]:
         """Hydrostatic pressures in the matrix and fractures (for first guesses); {} without flow."""
@@ -386,7 +393,7 @@ class Model:
         """(reference of the constitutive laws, increments over it) for a state."""
         if ref.meta.get("laws_reference") == "stress_free":
             base = ref.meta["increments"]
-            return self.zero_reference(), base.copy() if dx is None else base + dx
+            return self.zero_reference(stress_free=True), base.copy() if dx is None else base + dx
         return ref, dx
 
     # ------------------------------------------------------------------ initializer and runs
@@ -411,13 +418,15 @@ class Model:
         step = time_step if time_step is not None else (sim.time_step if sim else 86400.0)
         if injection is None and sim is not None and sim.injection is not None:
             injection = {"point": sim.injection.point, "fracture_cell": sim.injection.fracture_cell,
-                         "rate": sim.injection.rate}
+                         "rate": sim.injection.rate, "temperature": sim.injection.temperature}
         params = self.params
         target = None
         if injection:
             if not self.flow:
                 raise SceneError("simulation.injection needs effects.flow = true", key="simulation.injection")
             params, target = self.part("flow").injection(self, self.params, injection)
+            if injection.get("temperature") is not None:  # the thermal effect's source temperature
+                params = replace(params, injection_temperature=float(injection["temperature"]))
         base, dx0 = self._law_reference(reference, None)
         dx0 = np.zeros(self.unknowns.total) if dx0 is None else dx0
         states: list[RunState] = []
@@ -439,7 +448,9 @@ class Model:
     def darcy_flux(self, ref: ReferenceState, dx: np.ndarray | None = None) -> np.ndarray:
         """Matrix Darcy flux per face of the state X0 + dX, without the mobility 1/mu:
         ``-K (grad p - rho g) . n |f|`` per unit depth; divide by mu for m^2/s."""
-        return self.part("flow").darcy_flux(self, self.state_values(ref, dx))
+        d = np.zeros(self.unknowns.total) if dx is None else dx
+        ev = self.evaluation(d, d, ref, np.inf, jacobian=False)
+        return self.part("flow").darcy_flux(self, ev)
 
     def export(self, ref: ReferenceState, out_dir, dx: np.ndarray | None = None) -> list[Path]:
         """VTU files of the state (matrix and fracture fields) via meshio."""

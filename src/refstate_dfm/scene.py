@@ -41,6 +41,7 @@ __all__ = [
     "Loads",
     "MechanicsBC",
     "FlowBC",
+    "HeatBC",
     "SideBoundary",
     "Boundary",
     "Initialization",
@@ -271,6 +272,7 @@ class Effects:
     dilation: bool = _spec(True, _boolean)
     gravity: bool = _spec(True, _boolean)
     fluid_compressibility: bool = _spec(True, _boolean)
+    thermal: bool = _spec(False, _boolean)  # temperature, energy balance, thermal stress (needs flow)
     extra: tuple[tuple[str, bool], ...] = ()
 
     def switches(self) -> dict[str, bool]:
@@ -293,6 +295,11 @@ class Rock:
     porosity: float = _spec(1.36e-2, _number(gt=0, lt=1), "-")
     permeability: float = _spec(4.29e-18, _number(gt=0), "m^2")
     density: float = _spec(2653.0, _number(gt=0), "kg/m^3")
+    # thermal properties (the thermal effect): the grain conductivity, specific heat and the
+    # *volumetric* thermal expansion beta_s (3x the linear one; thermal stress -beta_s K_dr dT I)
+    thermal_conductivity: float = _spec(3.0, _number(gt=0), "W/(m K)")
+    specific_heat: float = _spec(790.0, _number(gt=0), "J/(kg K)")
+    thermal_expansion: float = _spec(2.4e-5, _number(ge=0), "1/K")
     #: phi0: "given" (= porosity, the in-situ value) or "stress" (from the stress-free
     #: value ``porosity`` and the reference state: phi_ref + alpha^2/K_dr tr(sigma0) + p0/M, eq. (3d))
     reference_porosity: str = _spec("given", _law("matrix.reference_porosity"))
@@ -429,6 +436,11 @@ class Fluid:
     compressibility: float = _spec(4e-10, _number(ge=0), "1/Pa")
     density_law: str = _spec("exponential", _law("fluid.density"))  # (3e)
     mobility_law: str = _spec("constant_viscosity", _law("fluid.mobility"))
+    # thermal properties (the thermal effect): beta_f of rho(p, T), mu(T) by viscosity_law
+    specific_heat: float = _spec(4184.0, _number(gt=0), "J/(kg K)")
+    thermal_conductivity: float = _spec(0.6, _number(gt=0), "W/(m K)")
+    thermal_expansion: float = _spec(4.0e-4, _number(ge=0), "1/K")
+    viscosity_law: str = _spec("constant", _law("fluid.viscosity"))
 
 
 @dataclass(frozen=True)
@@ -441,10 +453,14 @@ class Loads:
     horizontal_stress_ratio: float = _spec(0.25, _number(ge=0), "-")
     hydrostatic: bool = _spec(True, _boolean)
     hydrostatic_datum: float = _spec(0.0, _number(), "m")
+    # the geotherm T0(y) = surface_temperature + geothermal_gradient * (-y) (the thermal effect)
+    surface_temperature: float = _spec(288.15, _number(gt=0), "K")
+    geothermal_gradient: float = _spec(0.03, _number(), "K/m")
 
 
 MECHANICS_KINDS = ("traction", "rollers", "fixed")
 FLOW_KINDS = ("pressure", "no_flow")
+HEAT_KINDS = ("temperature", "insulated")
 
 
 @dataclass(frozen=True)
@@ -466,13 +482,43 @@ class MechanicsBC:
 @dataclass(frozen=True)
 class FlowBC:
     """Flow boundary condition: ``"pressure"`` (hydrostatic if ``value`` None, else constant
-    Dirichlet pressure in Pa) or ``"no_flow"``."""
+    Dirichlet pressure in Pa), ``"no_flow"``, or ``"flux"`` (``value``: the volumetric Darcy
+    velocity *into* the domain, m/s, uniform over the side; fracture ends on it stay closed)."""
 
     kind: str = "pressure"
     value: float | None = None
 
     def to_toml(self) -> str | dict[str, float]:
         return self.kind if self.value is None else {self.kind: self.value}
+
+
+@dataclass(frozen=True)
+class HeatBC:
+    """Thermal boundary condition (the thermal effect): ``"temperature"`` (the geotherm T0 at the
+    face if ``value`` is None, else the constant temperature ``value`` in K), ``"heat_flux"``
+    (``value`` W/m^2 *into* the domain, e.g. a basal heat flow) or ``"insulated"``."""
+
+    kind: str = "temperature"
+    value: float | None = None
+
+    def to_toml(self) -> str | dict[str, float]:
+        return self.kind if self.value is None else {self.kind: self.value}
+
+
+def _parse_heat_bc(value: Any, key: str) -> HeatBC:
+    if isinstance(value, str):
+        return HeatBC(_choice(*HEAT_KINDS)(value, key))
+    if isinstance(value, Mapping):
+        if len(value) != 1 or next(iter(value)) not in ("temperature", "heat_flux"):
+            raise _fail(key, "an inline table must be { temperature = T } (K) or { heat_flux = q } "
+                             f"(W/m^2 into the domain), got keys {sorted(value)}")
+        (kind, v), = value.items()
+        out = HeatBC(kind, _as_float(v, f"{key}.{kind}"))
+        if kind == "temperature" and not out.value > 0:  # type: ignore[operator]
+            raise _fail(f"{key}.temperature", f"a temperature is in kelvin and positive, got {v!r}")
+        return out
+    raise _fail(key, f"expected one of {_quoted(HEAT_KINDS)}, {{ temperature = T }} or {{ heat_flux = q }}, "
+                     f"got {_describe(value)}")
 
 
 def _parse_mechanics_bc(value: Any, key: str) -> MechanicsBC:
@@ -492,10 +538,12 @@ def _parse_flow_bc(value: Any, key: str) -> FlowBC:
     if isinstance(value, str):
         return FlowBC(_choice(*FLOW_KINDS)(value, key))
     if isinstance(value, Mapping):
-        if list(value) != ["pressure"]:
-            raise _fail(key, f"an inline table must be {{ pressure = p }}, got keys {sorted(value)}")
-        return FlowBC("pressure", _as_float(value["pressure"], f"{key}.pressure"))
-    raise _fail(key, f"expected one of {_quoted(FLOW_KINDS)} or {{ pressure = p }}, "
+        if len(value) != 1 or next(iter(value)) not in ("pressure", "flux"):
+            raise _fail(key, "an inline table must be { pressure = p } (Pa) or { flux = u } (m/s into "
+                             f"the domain), got keys {sorted(value)}")
+        (kind, v), = value.items()
+        return FlowBC(kind, _as_float(v, f"{key}.{kind}"))
+    raise _fail(key, f"expected one of {_quoted(FLOW_KINDS)}, {{ pressure = p }} or {{ flux = u }}, "
                      f"got {_describe(value)}")
 
 
@@ -505,6 +553,7 @@ class SideBoundary:
 
     mechanics: MechanicsBC = MechanicsBC()
     flow: FlowBC = FlowBC()
+    heat: HeatBC = HeatBC()
 
 
 @dataclass(frozen=True)
@@ -513,6 +562,7 @@ class Boundary:
 
     mechanics: MechanicsBC = MechanicsBC()
     flow: FlowBC = FlowBC()
+    heat: HeatBC = HeatBC()
     left: SideBoundary = SideBoundary()
     right: SideBoundary = SideBoundary()
     bottom: SideBoundary = SideBoundary()
@@ -572,6 +622,7 @@ class Injection:
     point: tuple[float, float] | None = None
     fracture_cell: int | None = None
     rate: float = 1.0e-3
+    temperature: float | None = None  # K, with the thermal effect (None: at the receiving cell's)
 
 
 @dataclass(frozen=True)
@@ -665,10 +716,10 @@ def _table_to_dict(name: str, obj: Any) -> dict[str, Any]:
             d["segments"] = [list(s) for s in obj.segments]
         return d
     if name == "boundary":
-        d = {"mechanics": obj.mechanics.to_toml(), "flow": obj.flow.to_toml()}
+        d = {"mechanics": obj.mechanics.to_toml(), "flow": obj.flow.to_toml(), "heat": obj.heat.to_toml()}
         for side in SIDES:
             s = obj.side(side)
-            d[side] = {"mechanics": s.mechanics.to_toml(), "flow": s.flow.to_toml()}
+            d[side] = {"mechanics": s.mechanics.to_toml(), "flow": s.flow.to_toml(), "heat": s.heat.to_toml()}
         return d
     if name == "initialization":
         d = {f.name: getattr(obj, f.name) for f in fields(obj) if f.name != "schedule"}
@@ -695,6 +746,8 @@ def _table_to_dict(name: str, obj: Any) -> dict[str, Any]:
                 d["injection"]["point"] = list(inj.point)
             if inj.fracture_cell is not None:
                 d["injection"]["fracture_cell"] = inj.fracture_cell
+            if inj.temperature is not None:
+                d["injection"]["temperature"] = inj.temperature
         return d
     return {f.name: (list(v) if isinstance(v := getattr(obj, f.name), tuple) else v)
             for f in fields(obj) if not (name == "mesh" and f.name == "preset" and obj.preset == "none")}
@@ -819,21 +872,23 @@ def effect_tables() -> dict[str, type]:
 
 
 def _parse_boundary(raw: Mapping[str, Any]) -> Boundary:
-    _check_keys(raw, ["mechanics", "flow", *SIDES], "boundary")
+    _check_keys(raw, ["mechanics", "flow", "heat", *SIDES], "boundary")
     mech = _parse_mechanics_bc(raw["mechanics"], "boundary.mechanics") if "mechanics" in raw else MechanicsBC()
     flow = _parse_flow_bc(raw["flow"], "boundary.flow") if "flow" in raw else FlowBC()
+    heat = _parse_heat_bc(raw["heat"], "boundary.heat") if "heat" in raw else HeatBC()
     sides = {}
     for side in SIDES:
         sraw = raw.get(side, {})
         where = f"boundary.{side}"
         if not isinstance(sraw, Mapping):
             raise _fail(where, f"expected a table [boundary.{side}], got {_describe(sraw)}")
-        _check_keys(sraw, ["mechanics", "flow"], where)
+        _check_keys(sraw, ["mechanics", "flow", "heat"], where)
         sides[side] = SideBoundary(
             _parse_mechanics_bc(sraw["mechanics"], f"{where}.mechanics") if "mechanics" in sraw else mech,
             _parse_flow_bc(sraw["flow"], f"{where}.flow") if "flow" in sraw else flow,
+            _parse_heat_bc(sraw["heat"], f"{where}.heat") if "heat" in sraw else heat,
         )
-    return Boundary(mechanics=mech, flow=flow, **sides)
+    return Boundary(mechanics=mech, flow=flow, heat=heat, **sides)
 
 
 def _flatten(raw: Mapping[str, Any], prefix: str = "") -> dict[str, Any]:
@@ -912,7 +967,7 @@ def _parse_simulation(raw: Mapping[str, Any], domain: Domain) -> Simulation:
     where = "simulation.injection"
     if not isinstance(inj, Mapping):
         raise _fail(where, f"expected a table {{ point = [x, y], rate = q }}, got {_describe(inj)}")
-    _check_keys(inj, ["point", "fracture_cell", "rate"], where)
+    _check_keys(inj, ["point", "fracture_cell", "rate", "temperature"], where)
     if ("point" in inj) == ("fracture_cell" in inj):
         raise _fail(where, "give exactly one of injection.point or injection.fracture_cell")
     point = cell = None
@@ -923,7 +978,12 @@ def _parse_simulation(raw: Mapping[str, Any], domain: Domain) -> Simulation:
     else:
         cell = _integer(ge=0)(inj["fracture_cell"], f"{where}.fracture_cell")
     rate = _as_float(inj["rate"], f"{where}.rate") if "rate" in inj else Injection.rate
-    return dataclasses.replace(sim, injection=Injection(point, cell, rate))  # type: ignore[arg-type]
+    temp = None
+    if "temperature" in inj:
+        temp = _as_float(inj["temperature"], f"{where}.temperature")
+        if not temp > 0:
+            raise _fail(f"{where}.temperature", f"a temperature is in kelvin and positive, got {inj['temperature']!r}")
+    return dataclasses.replace(sim, injection=Injection(point, cell, rate, temp))  # type: ignore[arg-type]
 
 
 def _build(raw: Mapping[str, Any], *, base_dir: Path, path: Path | None) -> Scene:

@@ -4,7 +4,7 @@ Importing the package registers the built-in laws (:mod:`.laws`): fracture (2a)�
 Barton–Bandis, matrix (3a)–(3d), fluid (3e) and the mobility; contact functions are in
 :mod:`.contact`.
 """
-from . import fluid, fracture, matrix  # noqa: F401  (register the built-in laws)
+from . import fluid, fracture, matrix, thermal  # noqa: F401  (register the built-in laws)
 from .laws import (
                    QUANTITIES,
                    Law,

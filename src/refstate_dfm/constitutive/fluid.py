@@ -27,18 +27,33 @@ def _is_ad(x) -> bool:
     return isinstance(x, AdArray)
 
 
-def density(p, rho_ref: float, compressibility: float, p_ref: float):
-    """Fluid density ρ = ρ_ref exp(c (p − p_ref)) (eq. (3e)); ``p_ref`` is independent of p0."""
+def density(p, rho_ref: float, compressibility: float, p_ref: float, temperature=None,
+            thermal_expansion: float = 0.0, temperature_ref: float = 0.0):
+    """Fluid density ρ = ρ_ref exp(c (p − p_ref) − β_f (T − T_ref)) (eq. (3e), extended by the
+    thermal expansion β_f when a temperature is given: the thermal effect); ``p_ref`` and
+    ``T_ref`` are laboratory values, independent of the reference state X0."""
     c = float(compressibility)
-    if _is_ad(p):
-        e = rho_ref * np.exp(c * (p.val - p_ref))
-        return p.apply(e, c * e)
-    return rho_ref * np.exp(c * (np.asarray(p, dtype=float) - p_ref))
+    beta = float(thermal_expansion)
+    if temperature is None or beta == 0.0:
+        if _is_ad(p):
+            e = rho_ref * np.exp(c * (p.val - p_ref))
+            return p.apply(e, c * e)
+        return rho_ref * np.exp(c * (np.asarray(p, dtype=float) - p_ref))
+    p = p if _is_ad(p) else np.asarray(p, dtype=float)
+    T = temperature if _is_ad(temperature) else np.asarray(temperature, dtype=float)
+    arg = (p - p_ref) * c - (T - temperature_ref) * beta
+    if _is_ad(arg):
+        e = rho_ref * np.exp(arg.val)
+        return arg.apply(e, e)
+    return rho_ref * np.exp(np.asarray(arg, dtype=float))
 
 
-def mobility(rho, viscosity: float):
-    """Mass mobility ρ / μ_f (upwinded onto faces by the flow equations)."""
-    return rho * (1.0 / float(viscosity))
+def mobility(rho, viscosity):
+    """Mass mobility ρ / μ_f (upwinded onto faces by the flow equations); μ_f a number or, with
+    the thermal effect, the viscosity law's μ(T) per cell (an array or AdArray)."""
+    if _is_ad(viscosity):
+        return viscosity.reciprocal() * rho
+    return rho * (1.0 / np.asarray(viscosity, dtype=float))
 
 
 def pressure_potential(p, rho_ref: float, compressibility: float, p_ref: float):
@@ -93,6 +108,11 @@ class Fluid:
     viscosity: float = 1e-3
     density_law: Callable | None = field(default=None, compare=False)
     mobility_law: Callable | None = field(default=None, compare=False)
+    #: with the thermal effect: β_f (1/K) of ρ(p, T), the laboratory temperature T_ref of the
+    #: density law (K) and the viscosity law μ(T) (``fluid.viscosity_law``)
+    thermal_expansion: float = 0.0
+    temperature_ref: float = 0.0
+    viscosity_law: Callable | None = field(default=None, compare=False)
 
     def __post_init__(self) -> None:
         if not (self.density_ref > 0 and self.viscosity > 0 and self.compressibility >= 0):
@@ -104,16 +124,27 @@ class Fluid:
         """True when the density law is eq. (3e) (the potential form of gravity is exact)."""
         return self.density_law is None or getattr(self.density_law, "fn", None) is density
 
-    def density(self, p):
+    def density(self, p, T=None):
+        """ρ(p) or, given the temperature ``T`` at the same points, ρ(p, T)."""
+        kw = {} if T is None else {"temperature": T, "thermal_expansion": self.thermal_expansion,
+                                   "temperature_ref": self.temperature_ref}
         if self.density_law is None:
-            return density(p, self.density_ref, self.compressibility, self.pressure_ref)
+            return density(p, self.density_ref, self.compressibility, self.pressure_ref, **kw)
         return self.density_law(p, rho_ref=self.density_ref, compressibility=self.compressibility,
-                                p_ref=self.pressure_ref)
+                                p_ref=self.pressure_ref, **kw)
 
-    def mobility(self, p):
+    def viscosity_at(self, T=None):
+        """μ_f: the constant ``viscosity``, or the viscosity law μ(T) where ``T`` is given."""
+        if T is None or self.viscosity_law is None:
+            return self.viscosity
+        return self.viscosity_law(T, viscosity=self.viscosity)
+
+    def mobility(self, p, T=None):
+        """ρ/μ at ``p`` (and the temperature ``T`` at the same points, if given)."""
+        mu = self.viscosity_at(T)
         if self.mobility_law is None:
-            return mobility(self.density(p), self.viscosity)
-        return self.mobility_law(self.density(p), viscosity=self.viscosity)
+            return mobility(self.density(p, T), mu)
+        return self.mobility_law(self.density(p, T), viscosity=mu)
 
     def potential(self, p):
         return pressure_potential(p, self.density_ref, self.compressibility, self.pressure_ref)

@@ -66,7 +66,10 @@ QUANTITIES: dict[str, Quantity] = {q.name: q for q in (
              "stress-free porosity phi_ref (-)", ("alpha", "bulk_modulus", "sigma0", "p0", "biot_modulus_inv"),
              "-", "(3d)"),
     Quantity("fluid.density", "fluid.density_law", "exponential", "pressure p (Pa)",
-             ("rho_ref", "compressibility", "p_ref"), "kg/m^3", "(3e)"),
+             ("rho_ref", "compressibility", "p_ref", "temperature", "thermal_expansion", "temperature_ref"),
+             "kg/m^3", "(3e)"),
+    Quantity("fluid.viscosity", "fluid.viscosity_law", "constant", "temperature T (K)",
+             ("viscosity",), "Pa s", "-"),
     Quantity("fluid.mobility", "fluid.mobility_law", "constant_viscosity", "density rho (kg/m^3)",
              ("viscosity",), "kg/(m^3 Pa s)", "(4a)"),
 )}
@@ -170,6 +173,7 @@ class LawSet:
     porosity: Law
     reference_porosity: Law
     density: Law
+    viscosity: Law
     mobility: Law
 
     @classmethod

@@ -8,5 +8,7 @@ from . import (
     gravity,  # noqa: F401
     mechanics,  # noqa: F401
     poromechanics,  # noqa: F401
+    thermal,  # noqa: F401
+    thermo_mechanics,  # noqa: F401
     wall_pressure,  # noqa: F401
 )

@@ -22,6 +22,9 @@ Built-in effects (one module each, registered on import of :mod:`refstate_dfm.eq
 coupling ``poromechanics``    (mechanics, flow): Biot pressure force, storage from div u, the
                               MPSA consistency term, p in the stress
 coupling ``wall_pressure``    (mechanics, flow) with fractures: the fracture pressure on the walls
+``thermal``                   T, T_f, w_m; energy balances (conduction, upwind advection, exchange);
+                              rho(p, T) and mu(T) for the flow
+coupling ``thermo_mechanics`` (mechanics, thermal): thermal stress and porosity around X0
 ============================  =====================================================================
 
 A new effect is one module: a subclass of :class:`Effect` registered with :func:`register_effect`
@@ -338,3 +341,11 @@ class Providers(dict):
             raise EffectError(f"quantity {name!r} is provided by both {self.owners[name]!r} and {owner!r}")
         self[name] = fn
         self.owners[name] = owner
+
+    def extend(self, name: str, fn, owner: str) -> None:
+        """Add ``owner``'s part to the provided quantity ``name``: the quantity becomes
+        ``fn(ev, value)`` of the value the providers so far give (e.g. a coupling adding its
+        volumetric term to the porosity's); KeyError if nobody provides ``name``."""
+        base = self[name]
+        self[name] = lambda ev: fn(ev, base(ev))
+        self.owners[name] = f"{self.owners[name]}+{owner}"

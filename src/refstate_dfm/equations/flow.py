@@ -232,6 +232,27 @@ def build_flow_operators(mdg: MixedDimensionalGrid, K, bc: ScalarBC, method: str
 
 
 # ---------------------------------------------------------------------------- helpers
+@dataclass(frozen=True, eq=False)
+class FluidTemperature:
+    """Temperatures at which the flow evaluates the fluid laws ρ(p, T), μ(T) (provided by an
+    effect with a temperature, ``equations/thermal.py``; ``None`` everywhere: isothermal).
+
+    ``matrix`` (Nc) and ``fracture`` (Nfc) now (AdArrays), ``*_prev`` at the previous step,
+    ``faces`` (Nf) on the outer faces (the inflow temperature of Dirichlet faces), ``ends`` at
+    the fracture's Dirichlet nodes."""
+
+    matrix: AdLike
+    fracture: AdLike
+    matrix_prev: np.ndarray
+    fracture_prev: np.ndarray
+    faces: np.ndarray
+    ends: np.ndarray
+
+
+def _T(temperature: FluidTemperature | None, where: str):
+    return None if temperature is None else getattr(temperature, where)
+
+
 def upwind(flux: AdLike, mobility_pos: AdLike, mobility_neg: AdLike) -> AdLike:
     """Upstream mobility per face: ``mobility_pos`` where the Darcy flux is ≥ 0, else ``mobility_neg``.
 
@@ -244,12 +265,12 @@ def upwind(flux: AdLike, mobility_pos: AdLike, mobility_neg: AdLike) -> AdLike:
     return mobility_pos * m + mobility_neg * (1.0 - m)
 
 
-def _density_face_dirichlet(ops: FlowOperators, fluid: Fluid, values: np.ndarray) -> np.ndarray:
+def _density_face_dirichlet(ops: FlowOperators, fluid: Fluid, values: np.ndarray, T=None) -> np.ndarray:
     """ρ(p_D)/2 on Dirichlet faces (the boundary half of the face-mean density), else 0."""
-    return np.where(ops.dirichlet, 0.5 * fluid.density(np.where(ops.dirichlet, values, fluid.pressure_ref)), 0.0)
+    return np.where(ops.dirichlet, 0.5 * fluid.density(np.where(ops.dirichlet, values, fluid.pressure_ref), T), 0.0)
 
 
-def _matrix_potential_data(ops: FlowOperators, fluid: Fluid, p, v_m, bc_values):
+def _matrix_potential_data(ops: FlowOperators, fluid: Fluid, p, v_m, bc_values, temperature=None):
     """(argument, rho, face data of the operators, Neumann volumetric data) for the matrix.
 
     Potential form: argument ψ(p), data ψ(p_D) on Dirichlet faces and q_N/ρ(p_K) on Neumann
@@ -258,7 +279,7 @@ def _matrix_potential_data(ops: FlowOperators, fluid: Fluid, p, v_m, bc_values):
     """
     vals = ops.bc_values(bc_values)
     qn = ops.mortar_to_matrix @ v_m + np.where(ops.neumann, vals, 0.0)
-    rho = fluid.density(p)
+    rho = fluid.density(p, _T(temperature, "matrix"))
     if ops.gravity_form == "potential":
         arg = fluid.potential(p)
         ddata = np.where(ops.dirichlet, fluid.potential(np.where(ops.dirichlet, vals, fluid.pressure_ref)), 0.0)
@@ -270,15 +291,15 @@ def _matrix_potential_data(ops: FlowOperators, fluid: Fluid, p, v_m, bc_values):
 
 
 def matrix_darcy_flux(ops: FlowOperators, fluid: Fluid, p: AdLike, v_m: AdLike, *,
-                      bc_values: np.ndarray | None = None) -> AdLike:
+                      bc_values: np.ndarray | None = None, temperature: FluidTemperature | None = None) -> AdLike:
     """Volumetric matrix Darcy flux q (Nf) = −∫ K(∇p − ρ g)·n (eq. (4a) flux); ``q = v_m`` on walls."""
-    arg, rho, data, qn = _matrix_potential_data(ops, fluid, p, v_m, bc_values)
+    arg, rho, data, qn = _matrix_potential_data(ops, fluid, p, v_m, bc_values, temperature)
     d = ops.discretization
     w = d.flux @ arg + d.bound_flux @ data
     if ops.gravity_form == "potential":
         w = w + ops.flux_gravity
         bvals = ops.bc_values(bc_values)
-        rho_face = ops.face_mean @ rho + _density_face_dirichlet(ops, fluid, bvals)
+        rho_face = ops.face_mean @ rho + _density_face_dirichlet(ops, fluid, bvals, _T(temperature, "faces"))
         w = rho_face * w
     else:
         w = w + ops.flux_gravity @ rho
@@ -287,9 +308,9 @@ def matrix_darcy_flux(ops: FlowOperators, fluid: Fluid, p: AdLike, v_m: AdLike, 
 
 
 def matrix_pressure_trace(ops: FlowOperators, fluid: Fluid, p: AdLike, v_m: AdLike, *,
-                          bc_values: np.ndarray | None = None) -> AdLike:
+                          bc_values: np.ndarray | None = None, temperature: FluidTemperature | None = None) -> AdLike:
     """Matrix pressure reconstructed on the wall face of every mortar cell (Nm), by MPFA/TPFA."""
-    arg, rho, data, _ = _matrix_potential_data(ops, fluid, p, v_m, bc_values)
+    arg, rho, data, _ = _matrix_potential_data(ops, fluid, p, v_m, bc_values, temperature)
     tr = ops.trace_cell @ arg + ops.trace_face @ data
     if ops.gravity_form == "potential":
         return fluid.pressure(tr + ops.trace_gravity)
@@ -302,51 +323,62 @@ def fracture_transmissivity(a_hydr: AdLike) -> AdLike:
 
 
 def fracture_darcy_flux(ops: FlowOperators, fluid: Fluid, p_f: AdLike, transmissivity: AdLike, *,
-                        fracture_bc_values: np.ndarray | None = None) -> AdLike:
+                        fracture_bc_values: np.ndarray | None = None,
+                        temperature: FluidTemperature | None = None) -> AdLike:
     """Volumetric fracture fluxes per fracture face (pairs, then Dirichlet ends), no mobility."""
     geom = ops.fracture
     pb = ops.fracture_values(fracture_bc_values)
     if ops.gravity_form == "potential":
         w = face_fluxes(geom, transmissivity, fluid.potential(p_f), gravity=ops.gravity,
                         boundary_pressure=fluid.potential(pb))
-        rho = fluid.density(p_f)
-        rho_b = fluid.density(pb)
+        rho = fluid.density(p_f, _T(temperature, "fracture"))
+        rho_b = fluid.density(pb, _T(temperature, "ends"))
         rho_face = (geom.face_first_cell @ rho + geom.face_second_cell @ rho
                     + geom.face_dirichlet_value @ rho_b) * 0.5
         return rho_face * w
-    return face_fluxes(geom, transmissivity, p_f, gravity=ops.gravity, density=fluid.density(p_f),
-                       boundary_pressure=pb)
+    return face_fluxes(geom, transmissivity, p_f, gravity=ops.gravity,
+                       density=fluid.density(p_f, _T(temperature, "fracture")), boundary_pressure=pb)
 
 
 # ---------------------------------------------------------------------------- mass fluxes
-def interface_mass_flux(ops: FlowOperators, fluid: Fluid, v_m: AdLike, p: AdLike, p_f: AdLike) -> AdLike:
+def interface_mass_flux(ops: FlowOperators, fluid: Fluid, v_m: AdLike, p: AdLike, p_f: AdLike, *,
+                        temperature: FluidTemperature | None = None) -> AdLike:
     """Upwinded (ρ/μ) v_m per mortar cell: matrix cell if v_m ≥ 0, else fracture cell."""
-    lam_m = ops.mortar_matrix_cell @ fluid.mobility(p)
-    lam_f = ops.fracture_to_mortar @ fluid.mobility(p_f)
+    lam_m = ops.mortar_matrix_cell @ fluid.mobility(p, _T(temperature, "matrix"))
+    lam_f = ops.fracture_to_mortar @ fluid.mobility(p_f, _T(temperature, "fracture"))
     return upwind(v_m, lam_m, lam_f) * v_m
 
 
-def matrix_mass_flux(ops: FlowOperators, fluid: Fluid, p: AdLike, v_m: AdLike, p_f: AdLike, *,
-                     bc_values: np.ndarray | None = None) -> AdLike:
-    """Mass flux (Nf, kg/s): upwinded (ρ/μ) q on outer/interior faces, interface mass flux on walls."""
-    q = matrix_darcy_flux(ops, fluid, p, v_m, bc_values=bc_values)
-    lam = fluid.mobility(p)
+def matrix_face_mass_flux(ops: FlowOperators, fluid: Fluid, p: AdLike, v_m: AdLike, *,
+                          bc_values: np.ndarray | None = None, temperature: FluidTemperature | None = None) -> AdLike:
+    """Mass flux (Nf, kg/s) on the outer and interior faces: upwinded (ρ/μ) q; zero on walls."""
+    q = matrix_darcy_flux(ops, fluid, p, v_m, bc_values=bc_values, temperature=temperature)
+    lam = fluid.mobility(p, _T(temperature, "matrix"))
     vals = ops.bc_values(bc_values)
-    lam_d = np.where(ops.dirichlet, fluid.mobility(np.where(ops.dirichlet, vals, fluid.pressure_ref)), 0.0)
+    lam_d = np.where(ops.dirichlet, fluid.mobility(np.where(ops.dirichlet, vals, fluid.pressure_ref),
+                                                   _T(temperature, "faces")), 0.0)
     lam_pos = ops.face_first_cell @ lam
     lam_neg = ops.face_second_cell @ lam + lam_d + lam_pos * ops.neumann.astype(float)
     nonwall = (~ops.wall).astype(float)
-    F = (upwind(q, lam_pos, lam_neg) * q) * nonwall
-    return F + ops.mortar_to_matrix @ interface_mass_flux(ops, fluid, v_m, p, p_f)
+    return (upwind(q, lam_pos, lam_neg) * q) * nonwall
+
+
+def matrix_mass_flux(ops: FlowOperators, fluid: Fluid, p: AdLike, v_m: AdLike, p_f: AdLike, *,
+                     bc_values: np.ndarray | None = None, temperature: FluidTemperature | None = None) -> AdLike:
+    """Mass flux (Nf, kg/s): upwinded (ρ/μ) q on outer/interior faces, interface mass flux on walls."""
+    F = matrix_face_mass_flux(ops, fluid, p, v_m, bc_values=bc_values, temperature=temperature)
+    return F + ops.mortar_to_matrix @ interface_mass_flux(ops, fluid, v_m, p, p_f, temperature=temperature)
 
 
 def fracture_mass_flux(ops: FlowOperators, fluid: Fluid, p_f: AdLike, transmissivity: AdLike, *,
-                       fracture_bc_values: np.ndarray | None = None) -> AdLike:
+                       fracture_bc_values: np.ndarray | None = None,
+                       temperature: FluidTemperature | None = None) -> AdLike:
     """Mass flux per fracture face (kg/s): upwinded (ρ/μ) times the fracture Darcy flux."""
     geom = ops.fracture
-    q = fracture_darcy_flux(ops, fluid, p_f, transmissivity, fracture_bc_values=fracture_bc_values)
-    lam = fluid.mobility(p_f)
-    lam_b = fluid.mobility(ops.fracture_values(fracture_bc_values))
+    q = fracture_darcy_flux(ops, fluid, p_f, transmissivity, fracture_bc_values=fracture_bc_values,
+                            temperature=temperature)
+    lam = fluid.mobility(p_f, _T(temperature, "fracture"))
+    lam_b = fluid.mobility(ops.fracture_values(fracture_bc_values), _T(temperature, "ends"))
     lam_pos = geom.face_first_cell @ lam
     lam_neg = geom.face_second_cell @ lam + geom.face_dirichlet_value @ lam_b
     return upwind(q, lam_pos, lam_neg) * q
@@ -355,42 +387,54 @@ def fracture_mass_flux(ops: FlowOperators, fluid: Fluid, p_f: AdLike, transmissi
 # ---------------------------------------------------------------------------- residuals
 def matrix_mass(ops: FlowOperators, fluid: Fluid, p: AdLike, p_prev: np.ndarray, v_m: AdLike, p_f: AdLike,
                 porosity: AdLike, porosity_prev: AdLike, dt: float, *, bc_values: np.ndarray | None = None,
-                source: np.ndarray | None = None) -> AdLike:
+                source: np.ndarray | None = None, temperature: FluidTemperature | None = None,
+                mass_flux: AdLike | None = None) -> AdLike:
     """Matrix mass balance per cell (eq. (4a)), implicit Euler, kg/s:
 
     ([ρ(p) φ |K|] − [ρ(p_prev) φ_prev |K|]) / Δt + div((ρ/μ)_upw q) − h = 0,
 
     ``q`` the MPFA/TPFA Darcy flux with gravity, walls as Neumann faces carrying ``v_m``;
     ``porosity`` is computed by the caller (AdArray or array); ``source`` h in kg/s per cell;
-    ``dt = inf`` gives the steady balance.
+    ``dt = inf`` gives the steady balance; ``mass_flux`` the face mass flux if already computed.
     """
     vol = ops.mdg.matrix.cell_volumes
-    acc = (fluid.density(p) * porosity * vol - fluid.density(p_prev) * porosity_prev * vol) * (1.0 / dt)
-    r = acc + ops.div @ matrix_mass_flux(ops, fluid, p, v_m, p_f, bc_values=bc_values)
+    acc = (fluid.density(p, _T(temperature, "matrix")) * porosity * vol
+           - fluid.density(p_prev, _T(temperature, "matrix_prev")) * porosity_prev * vol) * (1.0 / dt)
+    if mass_flux is None:
+        mass_flux = matrix_mass_flux(ops, fluid, p, v_m, p_f, bc_values=bc_values, temperature=temperature)
+    r = acc + ops.div @ mass_flux
     return r if source is None else r - np.asarray(source, dtype=float)
 
 
 def fracture_mass(ops: FlowOperators, fluid: Fluid, p_f: AdLike, p_f_prev: np.ndarray, a_hydr: AdLike,
                   a_hydr_prev: AdLike, v_m: AdLike, p: AdLike, dt: float, *, transmissivity: AdLike | None = None,
-                  fracture_bc_values: np.ndarray | None = None, source: np.ndarray | None = None) -> AdLike:
+                  fracture_bc_values: np.ndarray | None = None, source: np.ndarray | None = None,
+                  temperature: FluidTemperature | None = None, mass_flux: tuple | None = None) -> AdLike:
     """Fracture mass balance per fracture cell (eq. (4b)), implicit Euler, kg/s:
 
     ([ρ a_hydr |cell|] − [·]_prev) / Δt + div_f((ρ/μ)_upw q_f) − Σ_sides (ρ/μ)_upw v_m − h_f = 0,
 
     ``q_f`` the fracture TPFA flux with transmissivity ``a_hydr³/12`` (or ``transmissivity``),
-    the interface term summed over both sides of each fracture cell.
+    the interface term summed over both sides of each fracture cell; ``mass_flux``: (fracture
+    face, interface) mass fluxes if already computed.
     """
     geom = ops.fracture
     length = ops.mdg.fracture.cell_volumes
-    T = fracture_transmissivity(a_hydr) if transmissivity is None else transmissivity
-    acc = (fluid.density(p_f) * a_hydr * length - fluid.density(p_f_prev) * a_hydr_prev * length) * (1.0 / dt)
-    F = fracture_mass_flux(ops, fluid, p_f, T, fracture_bc_values=fracture_bc_values)
-    r = acc + geom.divergence @ F - ops.mortar_to_fracture @ interface_mass_flux(ops, fluid, v_m, p, p_f)
+    acc = (fluid.density(p_f, _T(temperature, "fracture")) * a_hydr * length
+           - fluid.density(p_f_prev, _T(temperature, "fracture_prev")) * a_hydr_prev * length) * (1.0 / dt)
+    if mass_flux is None:
+        T = fracture_transmissivity(a_hydr) if transmissivity is None else transmissivity
+        mass_flux = (fracture_mass_flux(ops, fluid, p_f, T, fracture_bc_values=fracture_bc_values,
+                                        temperature=temperature),
+                     interface_mass_flux(ops, fluid, v_m, p, p_f, temperature=temperature))
+    F, Fm = mass_flux
+    r = acc + geom.divergence @ F - ops.mortar_to_fracture @ Fm
     return r if source is None else r - np.asarray(source, dtype=float)
 
 
 def interface_flux(ops: FlowOperators, fluid: Fluid, v_m: AdLike, p: AdLike, p_f: AdLike, a_hydr: AdLike,
-                   kappa_perp: np.ndarray | float, *, bc_values: np.ndarray | None = None) -> AdLike:
+                   kappa_perp: np.ndarray | float, *, bc_values: np.ndarray | None = None,
+                   temperature: FluidTemperature | None = None) -> AdLike:
     """Interface flux law per mortar cell (eq. (4d)): v_m − |m| κ⊥ (2/a_hydr)(tr p − p_f) = 0.
 
     ``tr p`` is the wall-face pressure reconstructed by MPFA/TPFA (with ``v_m`` as Neumann
@@ -402,7 +446,7 @@ def interface_flux(ops: FlowOperators, fluid: Fluid, v_m: AdLike, p: AdLike, p_f
     if k.ndim and k.size == ops.num_fracture_cells and k.size != itf.num_cells:
         k = k[itf.fracture_cell]
     coef = 2.0 * itf.cell_volumes * k
-    tr = matrix_pressure_trace(ops, fluid, p, v_m, bc_values=bc_values)
+    tr = matrix_pressure_trace(ops, fluid, p, v_m, bc_values=bc_values, temperature=temperature)
     dp = tr - ops.fracture_to_mortar @ p_f
     return v_m - coef * dp / (ops.fracture_to_mortar @ a_hydr)
 
@@ -437,12 +481,12 @@ class Flow(Effect):
         model.fluid = Fluid(density_ref=sc.fluid.density,
                             compressibility=model.config.get("fluid_compressibility", 0.0), pressure_ref=0.0,
                             viscosity=sc.fluid.viscosity, density_law=model.laws.density,
-                            mobility_law=model.laws.mobility)
+                            mobility_law=model.laws.mobility, **model.config.get("fluid_thermal", {}))
         model.flow_bc = flow_bc(sc, mdg)
         model.operators["flow"] = build_flow_operators(
             mdg, model.rock.permeability, model.flow_bc, method=sc.solver.discretization,
             gravity=model.config.get("gravity", np.zeros(2)),
-            gravity_form="potential" if model.fluid.exponential else "cell",
+            gravity_form=model.config.get("gravity_form", "potential" if model.fluid.exponential else "cell"),
             fracture_dirichlet="matching", fracture_bc_values=None)
         nodes = model.operators["flow"].fracture.dirichlet_nodes
         model.fracture_bc = fracture_boundary_pressure(sc, mdg, nodes) if nodes.size else np.zeros(0)
@@ -458,6 +502,7 @@ class Flow(Effect):
                 model.providers.provide("aperture_mech", _aperture_mech_fixed, self.name)
             model.providers.provide("aperture_hydr", _aperture_hydr, self.name)
         model.providers.provide("porosity", _porosity, self.name)
+        model.providers.provide("mass_flux", _mass_flux, self.name)
 
     def residual(self, ev: Evaluation) -> None:
         m, p, X, Xp = ev.model, ev.params, ev.X, ev.Xp
@@ -465,24 +510,27 @@ class Flow(Effect):
         vm = X["v_m"] if "v_m" in X else AdArray(np.zeros(0))
         pf_ = X["p_f"] if "p_f" in X else AdArray(np.zeros(0))
         held = p.held_pressure or {}
+        temp = ev.quantity("fluid_temperature") if ev.has("fluid_temperature") else None
         if p.decouple_flow:  # first guess (paper Remark 5): the pressures are held (p = p0 by default)
             ev.add("matrix_mass", (X["p"] - held["p"]) if "p" in held else ev.v["p"] + 0.0)
         else:
             phi, phi_prev = ev.quantity("porosity")
+            F = ev.quantity("mass_flux")
             ev.add("matrix_mass", matrix_mass(fops, fl, X["p"], Xp["p"], vm, pf_, phi, phi_prev, ev.dt,
-                                              bc_values=m.flow_bc.values, source=p.matrix_source))
+                                              bc_values=m.flow_bc.values, source=p.matrix_source,
+                                              temperature=temp, mass_flux=F["matrix"]))
         if not m.has_fractures:
             return
         a, a_prev = ev.quantity("aperture_hydr")
         if p.decouple_flow:
             ev.add("fracture_mass", (X["p_f"] - held["p_f"]) if "p_f" in held else ev.v["p_f"] + 0.0)
         else:
-            T = self.transmissivity(ev)
+            F = ev.quantity("mass_flux")
             ev.add("fracture_mass", fracture_mass(fops, fl, X["p_f"], Xp["p_f"], a, a_prev, vm, X["p"], ev.dt,
-                                                  transmissivity=T, fracture_bc_values=m.fracture_bc,
-                                                  source=p.fracture_source))
+                                                  fracture_bc_values=m.fracture_bc, source=p.fracture_source,
+                                                  temperature=temp, mass_flux=(F["fracture"], F["interface"])))
         ev.add("interface_flux", interface_flux(fops, fl, vm, X["p"], X["p_f"], a, p.normal_permeability,
-                                                bc_values=m.flow_bc.values))
+                                                bc_values=m.flow_bc.values, temperature=temp))
 
     def transmissivity(self, ev: Evaluation):
         """a_hydr kappa_f per fracture cell (eq. (4b)), kappa_f by the scene's permeability law (2d)."""
@@ -577,11 +625,13 @@ class Flow(Effect):
         src[c] = rate
         return replace(params, matrix_source=src), ("matrix", c)
 
-    def darcy_flux(self, model, X: dict[str, np.ndarray]) -> np.ndarray:
-        """Matrix Darcy flux per face without the mobility 1/mu (see ``Model.darcy_flux``)."""
-        vm = X.get("v_m", np.zeros(0))
-        q = matrix_darcy_flux(model.operators["flow"], model.fluid, AdArray(X["p"]), AdArray(vm),
-                              bc_values=model.flow_bc.values)
+    def darcy_flux(self, model, ev: Evaluation) -> np.ndarray:
+        """Matrix Darcy flux per face without the mobility 1/mu of the state ``ev`` (see
+        ``Model.darcy_flux``), at the temperature an effect provides (rho(p, T) in the gravity part)."""
+        vm = ev.X["v_m"] if "v_m" in ev.X else AdArray(np.zeros(0))
+        temp = ev.quantity("fluid_temperature") if ev.has("fluid_temperature") else None
+        q = matrix_darcy_flux(model.operators["flow"], model.fluid, ev.X["p"], vm,
+                              bc_values=model.flow_bc.values, temperature=temp)
         return q.val if isinstance(q, AdArray) else q
 
 
@@ -620,6 +670,28 @@ def reference_porosity(model, ref, p):
         sigma0, alpha = np.zeros((model.mdg.matrix.num_cells, 3)), 0.0
     return law(p.porosity, alpha=alpha, bulk_modulus=model.rock.drained_bulk_modulus, sigma0=sigma0,
                p0=X0.get("p", 0.0), biot_modulus_inv=model.minv)
+
+
+def _mass_flux(ev: Evaluation) -> dict:
+    """The mass fluxes of the state (kg/s), computed once per evaluation: ``faces`` (Nf, zero on
+    walls), ``interface`` (Nm, matrix to fracture), ``matrix`` (Nf: faces plus the interface flux
+    on the walls, what the matrix balance takes the divergence of) and ``fracture`` (per fracture
+    face). Effects that transport something with the fluid (heat) read them."""
+    m, X = ev.model, ev.X
+    fops, fl = m.operators["flow"], m.fluid
+    temp = ev.quantity("fluid_temperature") if ev.has("fluid_temperature") else None
+    vm = X["v_m"] if "v_m" in X else AdArray(np.zeros(0))
+    pf_ = X["p_f"] if "p_f" in X else AdArray(np.zeros(0))
+    faces = matrix_face_mass_flux(fops, fl, X["p"], vm, bc_values=m.flow_bc.values, temperature=temp)
+    out = {"faces": faces}
+    if m.has_fractures:
+        out["interface"] = interface_mass_flux(fops, fl, vm, X["p"], pf_, temperature=temp)
+        out["matrix"] = faces + fops.mortar_to_matrix @ out["interface"]
+        T = Flow.transmissivity(FLOW, ev)
+        out["fracture"] = fracture_mass_flux(fops, fl, pf_, T, fracture_bc_values=m.fracture_bc, temperature=temp)
+    else:
+        out["matrix"] = faces
+    return out
 
 
 def _porosity(ev: Evaluation):

@@ -8,7 +8,7 @@ Depth is ``-y`` (y points up, the surface is y = 0). Decisions (see ``docs/model
   uses the same ``rho_b`` for the body force, so the boundary tractions and the weight balance
   exactly (the rigid-mode multipliers stay at zero);
 * the hydrostatic pressure is ``p = 0`` at ``y = hydrostatic_datum`` with ``dp/dy = -rho(p) g``
-  (exact for the compressible density law);
+  (exact for the compressible density law; with the thermal effect rho(p, T0(y)) at the geotherm);
 * all stresses are total stresses (tension positive).
 """
 from __future__ import annotations
@@ -57,6 +57,13 @@ def hydrostatic(scene: Scene, points: np.ndarray) -> np.ndarray:
     pts = np.asarray(points, dtype=float).reshape(-1, 2)
     if not scene.loads.hydrostatic:
         return np.zeros(pts.shape[0])
+    if scene.effects.thermal and scene.effects.gravity:  # the column at the geotherm: rho(p, T0(y))
+        from ..constitutive.thermal import hydrostatic_pressure_geotherm
+
+        f, ld = fluid_model(scene), scene.loads
+        return hydrostatic_pressure_geotherm(pts[:, 1], ld.hydrostatic_datum, ld.gravity, f.density_ref,
+                                             f.compressibility, scene.fluid.thermal_expansion,
+                                             ld.geothermal_gradient, ld.surface_temperature, ld.surface_temperature)
     g = np.array([0.0, -scene.loads.gravity])
     return hydrostatic_pressure(pts, fluid_model(scene), g, (0.0, scene.loads.hydrostatic_datum), 0.0)
 
@@ -97,7 +104,9 @@ def mechanics_loads(scene: Scene, mdg: MixedDimensionalGrid) -> MechanicsLoads:
 
 
 def flow_bc(scene: Scene, mdg: MixedDimensionalGrid) -> ScalarBC:
-    """Dirichlet/Neumann per side: 'pressure' (hydrostatic or constant) or 'no_flow'."""
+    """Dirichlet/Neumann per side: 'pressure' (hydrostatic or constant), 'no_flow', or 'flux'
+    (inflow velocity u: the Neumann data of the flow is the face-integrated Darcy flux without
+    the mobility, outward, so ``-mu u |f|`` with mu = fluid.viscosity)."""
     g = mdg.matrix
     dirichlet = np.zeros(g.num_faces, dtype=bool)
     values = np.zeros(g.num_faces)
@@ -107,6 +116,8 @@ def flow_bc(scene: Scene, mdg: MixedDimensionalGrid) -> ScalarBC:
         if k.kind == "pressure":
             dirichlet[faces] = True
             values[faces] = hydrostatic(scene, g.face_centers[faces]) if k.value is None else k.value
+        elif k.kind == "flux":
+            values[faces] = -scene.fluid.viscosity * float(k.value) * g.face_areas[faces]
     walls = mdg.face_side == FRACTURE_WALL
     neumann = g.boundary_faces & ~dirichlet
     return ScalarBC(dirichlet=dirichlet & ~walls, values=values, neumann=neumann)

@@ -39,9 +39,16 @@ class Parameters:
     max_closure: float = 5e-4  # Barton-Bandis a_max (m)
     matrix_source: np.ndarray | None = None  # kg/s per matrix cell
     fracture_source: np.ndarray | None = None  # kg/s per fracture cell
+    injection_temperature: float | None = None  # K of the injected mass (thermal; None: the cell's)
+    #: a pseudo time step of the initializer (paper Algorithm 1): only the fixed point matters, so an
+    #: effect whose transient is slow and irrelevant to it (heat) may take its steady balance
+    pseudo_time: bool = False
     decouple_flow: bool = False  # first-guess step: mechanics sees p, the flow equations hold p
     held_pressure: dict | None = None  # pressures held when decoupled (default: the reference's)
     load_factor: float = 1.0  # scales the mechanical boundary data and body force (load ramping)
+    #: the load factor of the previous time level (load ramping of the naive initializer); None: the
+    #: previous state belongs to the reference's boundary data (fixed point, forward runs)
+    load_factor_prev: float | None = None
     contact_branch: np.ndarray | None = None  # per fracture cell: -1 free, else forced 0/1/2 (cycling guard)
 
     @classmethod

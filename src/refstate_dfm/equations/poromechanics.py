@@ -55,21 +55,28 @@ class Poromechanics(Coupling):
 
 
 def _volumetric(ev: Evaluation):
-    """(alpha div(u - u0), the same at the previous step, K_cons (p - p0), its previous, 1/M)."""
-    m = ev.model
+    """(alpha div(u - u0), the same at the previous step, K_cons (p - p0), its previous, 1/M).
+
+    The discrete div(u - u0) includes the increment of the mechanical boundary data over the data
+    X0 belongs to (``ReferenceState.bc_mechanics``; None: the scene's full loads): zero at full
+    load around an initialized X0, the whole load's boundary displacement around the stress-free
+    state, and the ramped part under load ramping (``Parameters.load_factor``, ``load_factor_prev``)."""
+    m, p = ev.model, ev.params
     b, ops = m.operators["biot"], m.operators["mechanics"]
     alpha = b.alpha
+    values = m.mech_loads.values
+    bc_ref = values if ev.ref.bc_mechanics is None else ev.ref.bc_mechanics
+    d_now = values * p.load_factor - bc_ref
+    d_prev = 0.0 if p.load_factor_prev is None else values * p.load_factor_prev - bc_ref
 
-    def inside(du, du_m):
-        out = b.div_u @ du
-        if m.has_fractures:
-            out = out + b.bound_div_u @ (ops.mortar_to_faces @ du_m)
-        return out * alpha
+    def inside(du, du_m, dbc):
+        face = ops.mortar_to_faces @ du_m + dbc if m.has_fractures else dbc
+        return (b.div_u @ du + b.bound_div_u @ face) * alpha
 
     dum = ev.v["u_m"] if "u_m" in ev.v else np.zeros(0)
     dum_p = ev.prev["u_m"] if "u_m" in ev.prev else np.zeros(0)
-    return (inside(ev.v["u"], dum), inside(ev.prev["u"], dum_p), b.stabilization @ ev.v["p"],
-            b.stabilization @ ev.prev["p"], m.config["biot_modulus_inv"])
+    return (inside(ev.v["u"], dum, d_now), inside(ev.prev["u"], dum_p, d_prev + np.zeros(values.size)),
+            b.stabilization @ ev.v["p"], b.stabilization @ ev.prev["p"], m.config["biot_modulus_inv"])
 
 
 POROMECHANICS = _register_builtin(Poromechanics())

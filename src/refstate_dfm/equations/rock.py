@@ -25,6 +25,12 @@ class RockFields:
         return self.lame_lambda + self.shear_modulus
 
     @property
+    def bulk_modulus(self) -> np.ndarray:
+        """The rock's (3D) drained bulk modulus lambda + 2 mu / 3 per cell: the thermal stress of a
+        rock in plane strain (constrained in z) is -beta_s (lambda + 2 mu / 3) dT in the plane."""
+        return self.lame_lambda + 2.0 * self.shear_modulus / 3.0
+
+    @property
     def heterogeneous(self) -> bool:
         return any(np.ptp(getattr(self, k)) > 0 for k in ZONE_PROPERTIES)
 

@@ -58,7 +58,7 @@ class InitializableModel(Protocol):
     @property
     def flow(self) -> bool: ...
 
-    def zero_reference(self) -> ReferenceState: ...
+    def zero_reference(self, stress_free: bool = False) -> ReferenceState: ...
 
     def reference_guess(self) -> dict[str, np.ndarray]: ...
 
@@ -264,7 +264,7 @@ def initialize(model: InitializableModel, *, method: str | None = None, toleranc
     ctl = StepControl(dt, max_cuts, growth, drain_growth=drain_growth)
     for n in range(1, nmax + 1):
         t0 = time.perf_counter()
-        params = parameters_at(model, sched, n)
+        params = replace(parameters_at(model, sched, n), pseudo_time=True)
         if use_first_guess and n == 1:
             params = replace(params, decouple_flow=True)
         while True:
@@ -291,7 +291,8 @@ def initialize(model: InitializableModel, *, method: str | None = None, toleranc
         ctl.success()
         dx = res.x
         states = model.contact_states(dx, np.zeros_like(dx), ref, params)
-        ref = ref.updated(model.unknowns.split(dx))
+        bc = getattr(model, "boundary_data", None)  # the loads X0 now belongs to (the step's load factor)
+        ref = ref.updated(model.unknowns.split(dx), **({"bc_mechanics": bc(load)} if bc is not None else {}))
         changed = -1 if prev_states is None or states is None else int(np.count_nonzero(states != prev_states))
         norms = {k: float(np.sqrt(np.mean(v**2))) if v.size else 0.0
                  for k, v in model.unknowns.split(scale * dx).items()}
@@ -346,7 +347,7 @@ def _naive(model: InitializableModel, tol: float, nmax: int, ctl: StepControl, o
     expanded around the stress-free state throughout. Failed steps are cut (dt and load
     increment, :class:`StepControl`); equilibrium is only accepted at the full step and load.
     """
-    ref = model.zero_reference()
+    ref = model.zero_reference(stress_free=True)  # the laws around the unloaded state (zero loads)
     dx = np.zeros(model.unknowns.total)
     scale = model.increment_scale()
     history: list[InitIteration] = []
@@ -359,7 +360,7 @@ def _naive(model: InitializableModel, tol: float, nmax: int, ctl: StepControl, o
         t0 = time.perf_counter()
         while True:
             step_dt, load = ctl.dt, ctl.load
-            params = replace(model.params, load_factor=load)
+            params = replace(model.params, load_factor=load, load_factor_prev=ctl.done)  # dx_prev: at `done`
             guess = None
             if decoupled:
                 # the held pore pressure is part of the load on the skeleton: it ramps with it

@@ -95,6 +95,9 @@ def model_summary(model: Any, init: Any, *, timings: Mapping[str, float], run: A
                    "pressure_max": float(f["pressure"].max()) if "pressure" in f else None},
         "files": [],
     }
+    if "temperature" in f:  # the thermal effect
+        out["temperature"] = {"matrix": _stats(f["temperature"]),
+                              "fracture": _stats(f.get("fracture_temperature", []))}
     if run is not None:
         fr = model.fields(run.reference, run.final.dx)
         out["run"] = {"steps": len(run.states), "end_time": run.final.time,
@@ -103,4 +106,8 @@ def model_summary(model: Any, init: Any, *, timings: Mapping[str, float], run: A
                       "fracture_pressure_max_change": float(np.max(fr["fracture_pressure"] - f["fracture_pressure"]))
                       if "fracture_pressure" in fr else None,
                       "aperture_hydr": _stats(fr.get("aperture_hydr", []))}
+        if "temperature" in fr:
+            out["run"]["temperature"] = {"matrix": _stats(fr["temperature"]),
+                                         "fracture": _stats(fr.get("fracture_temperature", [])),
+                                         "matrix_min_change": float(np.min(fr["temperature"] - f["temperature"]))}
     return out
