@@ -28,6 +28,9 @@ nav:
   - The model: model.md
   - Adding an effect: adding_an_effect.md
   - Initialization: initialization.md
+  - "Heat (thermal effect)": thermal.md
+  - "Heat: verification": thermal_verification.md
+  - "Heat: Salt Cove": thermal_showcase.md
   - Salt Cove: salt_cove.md
   - Accuracy and cost: accuracy_cost.md
   - Robustness (hard cases): robustness.md
