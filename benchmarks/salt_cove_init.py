@@ -1,18 +1,27 @@
-"""Salt Cove initializer at two sizes: wall time split, Newton iterations, peak memory.
+"""Salt Cove initializer at two sizes: wall time split, cost in factorizations, peak memory.
 
-    python benchmarks/salt_cove_init.py [--sizes small large paper] [--path-dependence]
+    python benchmarks/salt_cove_init.py [--sizes small large paper] [--repeat 3] [--lu-repeat 3]
+                                        [--path-dependence]
 
 Sizes (h_fracture, h_far) are chosen to hit the cell counts of the issue's reference runs:
-``small`` ~7.5k matrix / 0.9k fracture cells, ``large`` ~34k / 1.6k; ``paper`` is 1 m / 30 m.
-Prints mesh / discretize / assemble / solve / other seconds, Newton iterations per initializer
-iteration, and peak resident memory. With ``--path-dependence`` it also runs the friction
-histories 0.0 and 0.5 restored to 0.6 after three iterations and prints the far-field
-(> 100 m from any fracture) and near-fracture (< 10 m) differences of u0 against the
-constant-friction run. Absolute times depend on the machine; read the ratios. Not a test.
+``small`` ~7.5k matrix / 0.9k fracture cells, ``large`` ~34k / 1.6k (1 m / 10.8 m); ``paper``
+is 1 m / 30 m. Prints mesh / discretize / assemble / solve / other seconds, Newton iterations
+per initializer iteration, the linear-solver work (symbolic analyses, numeric factorizations,
+reused factorizations, linear solves), the time of one factorization of the model's own
+Jacobian at X0 (a fresh solver: analysis and numeric factorization, the fastest of
+``--lu-repeat``), the initialization's cost in LU-equivalents (initializer seconds / that
+time) and peak resident memory (after the initialization, before the extra factorization).
+``--repeat``: initialize that many freshly built models and report each and the fastest
+(the machine may be shared: the load average is printed with every run). With
+``--path-dependence`` it also runs the friction histories 0.0 and 0.5 restored to 0.6 after
+three iterations and prints the far-field (> 100 m from any fracture) and near-fracture
+(< 10 m) differences of u0 against the constant-friction run. Absolute times depend on the
+machine; read the ratios. Not a test.
 """
 from __future__ import annotations
 
 import argparse
+import os
 import platform
 import resource
 import time
@@ -22,8 +31,9 @@ from scipy.spatial import cKDTree
 
 import refstate_dfm as rd
 from refstate_dfm.cli import demo_scene
+from refstate_dfm.initialization.fixed_point import factorization_seconds
 
-SIZES = {"small": (2.0, 60.0), "large": (1.0, 11.0), "paper": (1.0, 30.0)}
+SIZES = {"small": (2.0, 60.0), "large": (1.0, 10.8), "paper": (1.0, 30.0)}
 
 
 def run(hf: float, hfar: float, schedule: list[float] | None = None):
@@ -36,18 +46,38 @@ def run(hf: float, hfar: float, schedule: list[float] | None = None):
     return model, init, total
 
 
-def report(name: str, model, init, total: float) -> None:
+def _load() -> str:
+    return "load average " + " / ".join(f"{v:.2f}" for v in os.getloadavg())
+
+
+def report(name: str, model, init, total: float, lu: float, rss_mb: float) -> None:
     t = model.timings
     other = total - t["mesh"] - t["discretize"] - t["assemble"] - t["solve"]
     nc, nf = model.mdg.matrix.num_cells, model.mdg.fracture.num_cells
     print(f"\n[{name}] {nc} matrix cells, {nf} fracture cells, {model.dofs()['total']} unknowns; "
-          f"converged {init.converged} ({init.stop_reason})")
+          f"converged {init.converged} ({init.stop_reason}); {_load()}")
     print(f"  seconds: mesh {t['mesh']:.2f}, discretize {t['discretize']:.2f}, assemble {t['assemble']:.2f}, "
           f"solve {t['solve']:.2f}, other {other:.2f}, total {total:.2f}; solve share {t['solve'] / total:.2f}")
     print(f"  Newton iterations per initializer iteration: {[h.newton_iterations for h in init.history]}")
+    w = init.linear
+    print(f"  linear algebra: {w.analyses} analyses ({w.seconds_analysis:.2f} s), {w.factorizations} numeric "
+          f"factorizations ({w.seconds_factorization:.2f} s), {w.reused} reused, {w.refreshed} refreshed, "
+          f"{w.solves} solves ({w.seconds_solve:.2f} s); per iteration "
+          f"{[h.factorizations for h in init.history]} factorizations")
+    print(f"  initializer {init.seconds:.2f} s; one factorization of the Jacobian at X0 {lu:.2f} s "
+          f"-> cost {init.seconds / lu:.2f} LU-equivalents (against the run's own fresh factorization of the "
+          f"reduced Newton matrix, {init.lu_seconds_run or 0:.2f} s: {init.lu_equivalents or 0:.2f})")
     print(f"  open/stick/slip of the last iteration: {init.history[-1].open}/{init.history[-1].stick}/"
           f"{init.history[-1].slip}")
-    print(f"  peak resident memory {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB")
+    print(f"  peak resident memory {rss_mb:.0f} MB (after the initialization)")
+
+
+def measure(name: str, hf: float, hfar: float, lu_repeat: int) -> tuple[float, float]:
+    model, init, total = run(hf, hfar)
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    lu = factorization_seconds(model, init.reference, repeat=lu_repeat)
+    report(name, model, init, total, lu, rss)
+    return init.seconds, lu
 
 
 def path_dependence(hf: float, hfar: float) -> None:
@@ -76,11 +106,18 @@ def path_dependence(hf: float, hfar: float) -> None:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", nargs="+", default=["small", "large"], choices=sorted(SIZES))
+    ap.add_argument("--repeat", type=int, default=1, help="initializations per size (fresh models)")
+    ap.add_argument("--lu-repeat", type=int, default=3, help="timed factorizations at X0 (fastest kept)")
     ap.add_argument("--path-dependence", action="store_true")
     args = ap.parse_args()
-    print(f"# machine: {platform.machine()} {platform.processor()}, python {platform.python_version()}")
+    print(f"# machine: {platform.machine()} {platform.processor()}, {os.cpu_count()} cpus, "
+          f"python {platform.python_version()}; {_load()}")
     for name in args.sizes:
-        report(name, *run(*SIZES[name]))
+        runs = [measure(name, *SIZES[name], args.lu_repeat) for _ in range(max(1, args.repeat))]
+        if len(runs) > 1:
+            best, lu = min(r[0] for r in runs), min(r[1] for r in runs)
+            print(f"  [{name}] fastest of {len(runs)}: initializer {best:.2f} s, factorization {lu:.2f} s, "
+                  f"cost {best / lu:.2f} LU-equivalents")
         if args.path_dependence:
             path_dependence(*SIZES[name])
 

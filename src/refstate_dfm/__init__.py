@@ -16,10 +16,16 @@ Extending the constitutive layer and the physics (DESIGN §5, §7)::
     rd.register_law("fracture.permeability", "mine", fn)   # the scene can then name it
     rd.check_law("fracture.permeability", "mine", a)       # FD check of its derivative
     rd.register_effect(MyEffect())                         # a new effect (docs/adding_an_effect.md)
+
+Ensembles of reference states (the scene's ``[ensemble]`` table; Dask, ``pip install
+'refstate-dfm[distributed]'``)::
+
+    ens = rd.ensemble(scene, workers=2, out="ens/")   # EnsembleResult: .dataset (ensemble.nc), .failures
 """
 from .constitutive import check_law, laws, register_law
 from .constitutive.reference import ReferenceState
 from .data import DataError, salt_cove
+from .ensemble import EnsembleResult, ensemble
 from .equations.effects import Coupling, Effect, register_effect
 from .equations.effects import effects as effects  # noqa: PLC0414  (rd.effects(): the registry)
 from .errors import InputError, NumericalError, RefstateError
@@ -43,6 +49,7 @@ __all__ = [
     "__version__",
     "DataError",
     "Coupling",
+    "EnsembleResult",
     "Effect",
     "InputError",
     "NumericalError",
@@ -58,6 +65,7 @@ __all__ = [
     "build_grid",
     "check_law",
     "effects",
+    "ensemble",
     "laws",
     "register_effect",
     "register_law",

@@ -2,7 +2,8 @@
 
 Subcommands: ``mesh SCENE`` (clean, mesh, build the grids), ``init SCENE`` (the initializer),
 ``run SCENE`` (initializer, then the forward schedule), ``demo`` (the Salt Cove
-initialization at a modest resolution) and ``study accuracy|robustness`` (refstate_dfm.studies).
+initialization at a modest resolution), ``ensemble SCENE`` (the scene's ``[ensemble]`` on
+Dask, refstate_dfm.ensemble) and ``study accuracy|robustness`` (refstate_dfm.studies).
 
 Exit codes follow the error hierarchy of :mod:`refstate_dfm.errors`, by class: bad input (an
 :class:`~refstate_dfm.errors.InputError`, a missing file) exits with code 2 and one line
@@ -373,6 +374,92 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     return 0 if summary["converged"] else 1
 
 
+def _print_ensemble_block(summary: dict[str, Any]) -> None:
+    where = f"scheduler {summary['scheduler']}" if summary.get("scheduler") else (
+        f"{summary['workers']} worker(s)" if summary["workers"] else "this process")
+    print(f"ensemble: {summary['samples']} samples, {summary['ok']} ok, {summary['failed']} failed "
+          f"({summary['computed']} computed on {where}, {summary['cached']} from the cache) in "
+          f"{summary['seconds']:.1f} s")
+    for f in summary["failures"][:10]:
+        why = f"{f['error_type']}: {f['error_message']}" if f["error_type"] else f["stop_reason"]
+        print(f"  sample {f['sample']} failed: {why[:200]}")
+    if len(summary["failures"]) > 10:
+        print(f"  ... and {len(summary['failures']) - 10} more (summary.json)")
+    outputs = summary.get("outputs", {})
+    if outputs:
+        width = max(len(k) for k in outputs)
+        print(f"  {'output':<{width}}  {'mean':>11} {'std':>11} {'p05':>11} {'p95':>11}")
+        for name, v in outputs.items():
+            std = f"{v['std']:11.4g}" if v["std"] is not None else f"{'-':>11}"
+            print(f"  {name:<{width}}  {v['mean']:11.4g} {std} {v['p05']:11.4g} {v['p95']:11.4g}")
+    pd = summary.get("path_dependence")
+    if pd:
+        def fmt(x: Any) -> str:
+            return "-" if x is None else f"{x:.3g}"
+
+        print(f"path dependence (relative stress spread between path means): near {fmt(pd['spread_near'])}, "
+              f"far {fmt(pd['spread_far'])}")
+    if summary.get("files"):
+        print(f"wrote {', '.join(summary['files'])} to {summary['out']}")
+
+
+@contextlib.contextmanager
+def _sample_display(enabled: bool) -> Iterator[Callable[[Any, int, int], None] | None]:
+    """Ensemble progress on stderr: samples done, failures."""
+    if not enabled:
+        yield None
+        return
+    from rich.console import Console
+    from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
+
+    progress = Progress(TextColumn("ensemble"), BarColumn(), TextColumn("{task.completed}/{task.total}"),
+                        TextColumn("{task.description}"), TimeElapsedColumn(), console=Console(stderr=True))
+    failed = [0]
+    with progress:
+        task = progress.add_task("", total=None)
+
+        def on_sample(rec: Any, done: int, total: int) -> None:
+            failed[0] += 0 if rec.ok else 1
+            progress.update(task, completed=done, total=total,
+                            description=f"{failed[0]} failed" if failed[0] else "")
+
+        yield on_sample
+
+
+def _cmd_ensemble(args: argparse.Namespace) -> int:
+    from .ensemble import ensemble
+
+    if args.workers is not None and args.scheduler is not None:
+        raise CLIError("--workers and --scheduler are exclusive (a local cluster or an existing one)")
+    if args.workers is not None and args.workers < 0:
+        raise CLIError(f"--workers must be >= 0 (0: in this process, without Dask), got {args.workers}")
+    if args.samples is not None and args.samples < 1:
+        raise CLIError(f"--samples must be >= 1, got {args.samples}")
+    scene = load_scene(args.scene, overrides=_overrides(args))
+    if scene.ensemble is None:
+        raise CLIError(f"{args.scene}: the scene has no [ensemble] table (samples, seed, sampler, "
+                       f"[ensemble.parameters]; see refstate_dfm.ensemble.spec)")
+    out = Path(args.out)
+    _check_out(out)
+    show = sys.stderr.isatty() and not args.json
+    try:
+        with _stdout_to_stderr(args.json), _sample_display(show) as on_sample:
+            result = ensemble(scene, workers=args.workers, scheduler=args.scheduler, out=out, samples=args.samples,
+                              progress=on_sample)
+    except KeyboardInterrupt:
+        print(f"{PROG}: interrupted; the finished samples are cached in {out / 'samples'}: run the same "
+              f"command again to resume", file=sys.stderr)
+        return 130
+    summary = result.summary()
+    if args.json:
+        from .io.summary import dumps_summary
+
+        print(dumps_summary(summary))
+    else:
+        _print_ensemble_block(summary)
+    return 0 if not result.failures else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser (exposed for documentation and tests)."""
     parser = argparse.ArgumentParser(
@@ -418,6 +505,21 @@ def build_parser() -> argparse.ArgumentParser:
                                    "write figures and summary.json.")
     common(p, "out")
     p.set_defaults(func=_cmd_demo)
+
+    p = sub.add_parser("ensemble", help="an ensemble of reference states: the scene's [ensemble] table on Dask",
+                       description="Sample the scene's [ensemble] table (parameters, load paths), run every "
+                                   "sample's initializer (and forward run) on Dask, and write ensemble.nc "
+                                   "(xarray), statistics VTU, figures and summary.json. Finished samples are "
+                                   "cached in OUT/samples: a rerun resumes. Exit 1 when a sample failed.")
+    p.add_argument("scene", metavar="SCENE", help="scene file (TOML) with an [ensemble] table")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="Dask worker processes of a local cluster, one thread each (default: the cores; "
+                        "0: in this process, without Dask)")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="run on an existing Dask cluster, e.g. tcp://host:8786 (instead of --workers)")
+    p.add_argument("--samples", type=int, default=None, metavar="N", help="override [ensemble] samples")
+    common(p, "ensemble")
+    p.set_defaults(func=_cmd_ensemble)
 
     from .studies import accuracy, robustness
 

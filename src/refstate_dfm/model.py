@@ -10,6 +10,7 @@ their terms, stacks the Jacobian and hands it to Newton.
 """
 from __future__ import annotations
 
+import copy
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field, replace
@@ -75,6 +76,51 @@ def _names(quantity: str) -> tuple[str, ...]:
     from .constitutive.laws import law_names
 
     return law_names(quantity)
+
+
+#: tables whose keys change the mesh (``Model.with_scene``: a full build)
+MESH_TABLES = ("domain", "fractures", "mesh")
+#: the effects and couplings whose setup ``Model.with_scene`` knows: with only these active, the
+#: keys of :func:`_reusable` keep the grid and the operators
+BUILTIN_REUSE_EFFECTS = frozenset({"mechanics", "contact", "friction", "dilation", "flow", "gravity",
+                                   "fluid_compressibility", "poromechanics", "wall_pressure"})
+#: load values and law names read at evaluation time (or recomputed by ``Model.with_scene``)
+REUSE_KEYS = frozenset({"loads.stress", "loads.horizontal_stress_ratio", "loads.lithostatic", "loads.hydrostatic",
+                        "loads.hydrostatic_datum", "rock.stress_law", "rock.porosity_law", "rock.reference_porosity"})
+
+
+def _flat(d: Any, prefix: str = "") -> dict[str, Any]:
+    if not isinstance(d, dict):
+        return {prefix[:-1]: d}
+    out: dict[str, Any] = {}
+    for k, v in d.items():
+        out.update(_flat(v, f"{prefix}{k}."))
+    return out
+
+
+def scene_changes(a: Scene, b: Scene) -> list[str]:
+    """The dotted keys whose resolved values differ between scenes ``a`` and ``b`` (the
+    ``[ensemble]`` table is ignored; lists such as ``fracture.groups`` compare as one value)."""
+    fa, fb = _flat(a.to_dict()), _flat(b.to_dict())
+    keys = [k for k in {**fa, **fb} if not k.startswith("ensemble.") and k != "ensemble"]
+    return sorted(k for k in keys if fa.get(k, _MISSING) != fb.get(k, _MISSING))
+
+
+_MISSING = object()
+
+
+def _reusable(key: str, known_effects: bool) -> bool:
+    """Whether a change of ``key`` keeps the grid and operators (``Model.with_scene``)."""
+    table = key.split(".", 1)[0]
+    if table in ("initialization", "simulation"):
+        return True
+    if not known_effects:
+        return False
+    if table == "fracture":
+        return True
+    if table == "solver":
+        return key != "solver.discretization"
+    return key in REUSE_KEYS
 
 
 @dataclass(eq=False)
@@ -301,21 +347,44 @@ class Model:
                    options: NewtonOptions | None = None) -> NewtonResult:
         """Solve G(dX; dX_prev, X0) = 0 for one (pseudo) time step by semi-smooth Newton."""
         dx_prev = np.zeros(self.unknowns.total) if dx_prev is None else dx_prev
-        start = self.initial_guess(dx_prev, ref) if dx_guess is None else dx_guess
+        start = self.initial_guess(dx_prev, ref, params) if dx_guess is None else dx_guess
         opts = options or self.newton_options()
-        # scaled residual = size of the correction still needed, in the units of D
-        d, rs = self.newton_scaling(start, dx_prev, ref, dt, params)
+        # scaled residual = size of the correction still needed, in the units of D; the rows R
+        # equilibrated by the Jacobian at the start (as ``newton_scaling``), whose assembly also
+        # serves Newton's first evaluation (one assembly less per step)
+        d = self.increment_scale()
         cinv = sps.diags(1.0 / d)
-        rmat = sps.diags(rs)
+        r0, jac0 = self.assemble(start, dx_prev, ref, dt, params)
+        rs = self.row_scale((jac0 @ cinv).tocsr())
+        dinv = 1.0 / d
+
+        def scaled(j: sps.csr_matrix) -> sps.csr_matrix:
+            # R J D^-1 on J's own pattern: explicit zeros (the contact rows' structural pattern)
+            # stay, so the linear solver sees one pattern and reuses its analysis
+            j = sps.csr_matrix(j)
+            return sps.csr_matrix((j.data * np.repeat(rs, np.diff(j.indptr)) * dinv[j.indices], j.indices, j.indptr),
+                                  shape=j.shape)
+
         base = self.params if params is None else params
         cur = {"p": base}
+        y0 = d * start
+        # Newton's first evaluation is at y0 / d: the start's assembly serves it where that is the
+        # start to the last bit (the initializer's steps from dX = 0 or from the contact
+        # predictor), else it is assembled there as before (a semi-smooth path follows round-off)
+        first = {"y": y0, "rj": (rs * r0, scaled(jac0))} if np.array_equal(y0 / d, start) else {}
+        del jac0
 
         def freeze(branches: np.ndarray) -> None:  # hook of Newton's state-cycling guard
             cur["p"] = replace(base, contact_branch=branches.copy() if np.any(branches >= 0) else None)
 
         def fun(y):
+            if first and cur["p"].contact_branch is base.contact_branch and np.array_equal(y, first["y"]):
+                out = first["rj"]  # the start, assembled above with the same parameters
+                first.clear()
+                return out
+            first.clear()
             r, j = self.assemble(y / d, dx_prev, ref, dt, cur["p"])
-            return rs * r, (rmat @ j @ cinv).tocsr()
+            return rs * r, scaled(j)
 
         def residual_only(y):
             eqs = self.residual(y / d, dx_prev, ref, dt, cur["p"], jacobian=False)
@@ -330,10 +399,23 @@ class Model:
         res.x = res.x / d
         return res
 
-    def initial_guess(self, dx_prev: np.ndarray, ref: ReferenceState) -> np.ndarray:
+    def initial_guess(self, dx_prev: np.ndarray, ref: ReferenceState, params: Parameters | None = None) -> np.ndarray:
         """dX_prev, adjusted by the effects (``Effect.first_guess``; e.g. closed fractures from a
-        stress-free start, ``equations/contact.py``)."""
-        return fx.first_guess(self, dx_prev, ref)
+        stress-free start, ``equations/contact.py``), then by the step predictors of the effects
+        that have one (``predict(model, guess, ref, dx_prev, params)``, with the step's
+        ``params``: the contact tractions of the background stress from a stress-free start)."""
+        guess = fx.first_guess(self, dx_prev, ref)
+        return self._predicted(guess, dx_prev, ref, self.params if params is None else params)
+
+    def _predicted(self, guess: np.ndarray, dx_prev: np.ndarray, ref: ReferenceState, params: Parameters) -> np.ndarray:
+        """``guess`` adjusted in place by the ``predict`` hooks of the active effects (issue 19)."""
+        hooks = [part.predict for part in self.parts if callable(getattr(part, "predict", None))]
+        if not hooks:
+            return guess
+        parts, prev = self.unknowns.split(guess), self.unknowns.split(dx_prev)
+        for hook in hooks:
+            hook(self, parts, ref, prev, params)
+        return self.unknowns.join(parts)
 
     def contact_states(self, dx, dx_prev, ref: ReferenceState, params: Parameters | None = None) -> np.ndarray | None:
         """0 open / 1 stick / 2 slip per fracture cell (None without contact)."""
@@ -471,6 +553,81 @@ class Model:
 
     def dofs(self) -> dict[str, int]:
         return self.unknowns.as_dict()
+
+    # ------------------------------------------------------------------ variants (ensembles)
+    def rebuild_for(self, scene: Scene) -> str:
+        """What :meth:`with_scene` must redo for ``scene``: ``"none"`` (same values), ``"reuse"``
+        (only values read at evaluation time change: grid and operators are kept), ``"operators"``
+        (same grid, new discretization) or ``"mesh"`` (a full build); see :meth:`with_scene`."""
+        changed = scene_changes(self.scene, scene)
+        if not changed:
+            return "none"
+        if any(k.split(".", 1)[0] in MESH_TABLES for k in changed):
+            return "mesh"
+        known = set(self.effects) <= BUILTIN_REUSE_EFFECTS and set(self.couplings) <= BUILTIN_REUSE_EFFECTS
+        if all(_reusable(k, known) for k in changed):
+            return "reuse"
+        return "operators"
+
+    def with_scene(self, scene: Scene) -> Model:
+        """A model of ``scene``, a variant of this model's scene, reusing what it can.
+
+        * **Reused grid and operators** (``rebuild_for(scene) == "reuse"``) when only values the
+          residual reads at evaluation time change: every ``[fracture]`` key (friction, dilation
+          angle, apertures, normal permeability, the law names, ``[[fracture.groups]]``
+          values), the in-situ load values ``loads.stress``, ``loads.horizontal_stress_ratio``,
+          ``loads.lithostatic``, ``loads.hydrostatic``, ``loads.hydrostatic_datum`` (the
+          mechanical boundary data ``mech_loads`` and the flow boundary values ``flow_bc`` /
+          ``fracture_bc`` are recomputed: their types are unchanged), the matrix law names
+          ``rock.stress_law``, ``rock.porosity_law``, ``rock.reference_porosity``, every
+          ``[initialization]`` and ``[simulation]`` key and every ``[solver]`` key but
+          ``solver.discretization``. ``params`` and ``laws`` are rebuilt from ``scene``; the
+          variant shares the operators and the linear solver (its pardiso handle) with this
+          model, whose stored ordering is reset: use the two one at a time. Its initializer
+          result is bitwise that of a fresh ``build(scene)`` (``tests/test_ensemble.py``).
+        * **Rebuilt operators on the same grid** (``build(scene, mdg=self.mdg)``) for the keys that
+          enter a discretization or a setup: ``[rock]`` values and zones (moduli, Biot alpha,
+          porosity, permeability, density), ``[fluid]`` (density, viscosity, compressibility,
+          its laws), ``loads.gravity`` and the thermal loads, ``[boundary]``, ``[effects]``,
+          ``solver.discretization`` and the tables of registered effects; with an effect or
+          coupling other than the built-in mechanics, contact, friction, dilation, flow, gravity,
+          fluid_compressibility, poromechanics and wall_pressure (e.g. ``thermal``) every key
+          outside ``[initialization]`` and ``[simulation]``.
+        * **A full build** (new mesh) when a ``[domain]``, ``[fractures]`` or ``[mesh]`` key changes.
+
+        The ``[ensemble]`` table is ignored.
+        """
+        kind = self.rebuild_for(scene)
+        if kind == "mesh":
+            return build(scene)
+        if kind == "operators":
+            return build(scene, mdg=self.mdg)
+        from .equations.loads import flow_bc as scene_flow_bc
+        from .equations.loads import fracture_boundary_pressure, mechanics_loads
+
+        new = copy.copy(self)
+        new.scene = scene
+        new.params = Parameters.from_scene(scene, self.mdg)
+        new.laws = scene_laws(scene)
+        new.timings = {"mesh": 0.0, "discretize": 0.0}
+        new.config = dict(self.config)
+        new.operators = dict(self.operators)  # type: ignore[assignment]
+        for part in new.parts:
+            if part.name == "friction":  # the tangential form (solver.tangential_form)
+                part.configure(new)
+        if self.mech_loads is not None:
+            new.mech_loads = replace(self.mech_loads, values=mechanics_loads(scene, self.mdg).values)
+        if self.flow_bc is not None:
+            new.flow_bc = scene_flow_bc(scene, self.mdg)
+            nodes = self.operators["flow"].fracture.dirichlet_nodes
+            new.fracture_bc = fracture_boundary_pressure(scene, self.mdg, nodes) if nodes.size else np.zeros(0)
+        if scene.solver.linear_solver != self.scene.solver.linear_solver:
+            new.solver = DirectSolver({"direct": "scipy"}.get(scene.solver.linear_solver, scene.solver.linear_solver),
+                                      equilibrate=True)
+        reset = getattr(new.solver, "reset", None)
+        if reset is not None:  # a fresh ordering as in a new model: the result does not depend on earlier solves
+            reset()
+        return new
 
 
 @dataclass(frozen=True, eq=False)

@@ -656,6 +656,8 @@ class Scene:
     simulation: Simulation | None = None
     #: tables of registered effects (``Effect.table`` dataclasses), by effect name
     extensions: dict[str, Any] = field(default_factory=dict)
+    #: the ``[ensemble]`` table (:class:`refstate_dfm.ensemble.spec.EnsembleSpec`), None without one
+    ensemble: Any = None
     path: Path | None = field(default=None, compare=False)
     # The raw (unvalidated) tables and base directory the scene was built from, kept so that
     # overrides of defaults (e.g. ``boundary.flow``) propagate exactly as in a file.
@@ -676,6 +678,8 @@ class Scene:
             out[name] = _table_to_dict(name, obj)
         for name, obj in self.extensions.items():
             out[name] = _table_to_dict(name, obj)
+        if self.ensemble is not None:
+            out["ensemble"] = self.ensemble.to_dict()
         return out
 
     def table(self, name: str) -> Any:
@@ -986,11 +990,23 @@ def _parse_simulation(raw: Mapping[str, Any], domain: Domain) -> Simulation:
     return dataclasses.replace(sim, injection=Injection(point, cell, rate, temp))  # type: ignore[arg-type]
 
 
+def _parse_ensemble(raw: Mapping[str, Any], fracture: Fracture, initialization: Initialization) -> Any:
+    """The ``[ensemble]`` table, validated by :func:`refstate_dfm.ensemble.spec.parse_ensemble`
+    with the scene's numeric keys, fracture groups, schedule and whether it has a forward run."""
+    from .ensemble.spec import parse_ensemble  # lazy: the ensemble package builds on this module
+    from .initialization.fixed_point import SCHEDULABLE
+
+    numeric = _schedulable_keys()
+    return parse_ensemble(raw["ensemble"], keys=numeric, fracture_groups=len(fracture.groups),
+                          schedulable={k: numeric[k] for k in SCHEDULABLE if k in numeric},
+                          schedule=initialization.schedule, has_simulation="simulation" in raw)
+
+
 def _build(raw: Mapping[str, Any], *, base_dir: Path, path: Path | None) -> Scene:
     if not isinstance(raw, Mapping):
         raise SceneError(f"a scene must be a table of tables, got {_describe(raw)}")
     extra_tables = effect_tables()
-    allowed = [*TABLES, *extra_tables]
+    allowed = [*TABLES, *extra_tables, "ensemble"]
     for name in raw:
         if name not in allowed:
             raise _fail(name, f"unknown table [{name}]{_suggest(name, allowed)} "
@@ -1006,15 +1022,18 @@ def _build(raw: Mapping[str, Any], *, base_dir: Path, path: Path | None) -> Scen
               for name in ("fluid", "loads", "solver")}
     simple["fracture"] = _parse_fracture(_table(raw, "fracture"))
     simple["rock"] = _parse_rock(_table(raw, "rock"), domain)
+    boundary = _parse_boundary(_table(raw, "boundary"))
+    initialization = _parse_initialization(_table(raw, "initialization"))
     return Scene(
         domain=domain,
         fractures=fractures,
         mesh=mesh,
         effects=effects,
-        boundary=_parse_boundary(_table(raw, "boundary")),
-        initialization=_parse_initialization(_table(raw, "initialization")),
+        boundary=boundary,
+        initialization=initialization,
         simulation=_parse_simulation(_table(raw, "simulation"), domain) if "simulation" in raw else None,
         extensions={name: _parse_table(cls, _table(raw, name), name) for name, cls in extra_tables.items()},
+        ensemble=_parse_ensemble(raw, simple["fracture"], initialization) if "ensemble" in raw else None,
         path=path,
         _raw=copy.deepcopy(dict(raw)),
         _base_dir=base_dir,
@@ -1057,12 +1076,14 @@ def _apply_overrides(raw: Mapping[str, Any], overrides: Mapping[str, Any]) -> di
         if len(parts) < 2 or not all(parts):
             raise SceneError(f"override {key!r}: expected a dotted key table.key, "
                              f"e.g. mesh.h_fracture", key=key)
-        allowed = [*TABLES, *effect_tables()]
+        allowed = [*TABLES, *effect_tables(), "ensemble"]
         if parts[0] not in allowed:
             raise SceneError(f"override {key}: unknown table {parts[0]!r}{_suggest(parts[0], allowed)}",
                              key=key)
         if parts[0] == "initialization" and parts[1] == "schedule" and len(parts) > 2:
             parts = [*parts[:2], ".".join(parts[2:])]  # schedule keys contain dots
+        if parts[0] == "ensemble" and parts[1] in ("parameters", "paths") and len(parts) > 2:
+            parts = [*parts[:2], ".".join(parts[2:])]  # parameter keys contain dots
         node = out
         for i, part in enumerate(parts[:-1]):
             child = node.setdefault(part, {})

@@ -95,9 +95,27 @@ class Contact(Effect):
         slip = t_sel @ jump - t_sel @ jump_prev
         lam_t, lam_n = t_sel @ lam, n_sel @ lam
         ng = self.normal_gap(ev)
-        ev.add("contact_normal", normal_complementarity(lam_n, ng.aperture_mech, ng.gap, p.c, forced=p.contact_branch))
-        ev.add("contact_tangential", m.config["tangential_law"](lam_t, slip, lam_n, p.friction, p.c,
-                                                                 forced=p.contact_branch))
+        normal = normal_complementarity(lam_n, ng.aperture_mech, ng.gap, p.c, forced=p.contact_branch)
+        tangential = m.config["tangential_law"](lam_t, slip, lam_n, p.friction, p.c, forced=p.contact_branch)
+        ev.add("contact_normal", self.structural(m, normal) if ev.jacobian else normal)
+        ev.add("contact_tangential", self.structural(m, tangential) if ev.jacobian else tangential)
+
+    def structural(self, model, eq: AdArray) -> AdArray:
+        """``eq`` (contact rows) with its ``lambda`` and ``u_m`` Jacobian blocks on the rows'
+        structural pattern: the cell's two tractions and the displacements of its interface
+        cells, explicit zeros where the current branch has no entry. The branches (open, stick,
+        slip) differ in which of these entries are nonzero, and sparse products drop zeros: with
+        the union kept, every Newton Jacobian has one pattern and the linear solver reuses its
+        analysis (issue 19; measured on Salt Cove at 1 m / 30 m: 658, 250, 114, 60 entries new
+        in the contact rows in the first step's iterations 2-5 without it)."""
+        pats = model.config.get("contact_pattern")
+        if pats is None:
+            pats = model.config["contact_pattern"] = _contact_pattern(model)
+        jac = dict(eq.jac)
+        for name, keys in pats.items():
+            if name in jac:
+                jac[name] = _on_pattern(jac[name], keys)
+        return AdArray(eq.val, jac)
 
     def states(self, model, dx: dict[str, np.ndarray], dx_prev: dict[str, np.ndarray], ref, params) -> np.ndarray:
         """0 open / 1 stick / 2 slip per fracture cell (logging, flip detection, the cycling guard)."""
@@ -113,16 +131,114 @@ class Contact(Effect):
     def scales(self, model) -> dict[str, np.ndarray | float]:
         return {"lambda": 1.0}
 
+    #: predict the contact tractions of a stress-free start from the background stress (``predict``)
+    background_predictor: bool = True
+
     def first_guess(self, model, guess, ref, dx_prev) -> None:
         """From a stress-free start (every contact traction and interface displacement zero) the
         fractures start closed at one characteristic traction of compression (lambda = (0, -1)):
         from lambda = 0 the friction bound is zero, every cell would start in the open tangential
-        branch and the first Newton matrix would be singular whenever the blocks can slide."""
-        lam = ref.get("lambda", guess["lambda"].size) + dx_prev["lambda"]
-        u_m = ref.get("u_m", guess["u_m"].size) + dx_prev["u_m"]
-        if not np.any(lam) and not np.any(u_m):
+        branch and the first Newton matrix would be singular whenever the blocks can slide.
+        Where the loads are the background stress, ``predict`` replaces this guess."""
+        if stress_free_start(guess, ref, dx_prev):
             g = guess["lambda"].reshape(-1, 2)
             g[:, 1] -= 1.0
+
+    def predict(self, model, guess, ref, dx_prev, params) -> None:
+        """Where the initializer asks for it (``model.config["contact_predictor"]``: the fixed
+        point with the improved first guess; the naive method and the plain algorithm keep the
+        closed start), from a stress-free start under the background stress (:func:`background_traction`):
+        lambda = that stress resolved on each fracture cell, with the fracture pressure of the
+        start (issue 19). It is the traction of the unfractured (glued) elastic solution under
+        the same loads, and Newton's first linearization there predicts the states by Coulomb:
+        slip where |lambda_t| > mu |lambda_n|, open where lambda_n >= 0, stick elsewhere.
+
+        Not projected onto the Coulomb cone: measured on Salt Cove at 1 m / 30 m, the first
+        step takes 5 Newton iterations from the unprojected traction and 10 from the projected
+        one (the line search cuts the first steps there), 14 from the closed guess; 4, 5 and 7
+        at 4 m / 60 m. No displacement predictor goes with it: from (u = 0, lambda) and from
+        (u of the glued solution, lambda) the first linearization is the same (zero jumps, the
+        same branches), so both reach the same first iterate (measured: the same iteration
+        counts, at the cost of one more factorization for the glued u)."""
+        if not (self.background_predictor and model.config.get("contact_predictor", False)
+                and stress_free_start(guess, ref, dx_prev)):
+            return
+        lam = background_traction(model, ref, guess, params)
+        if lam is not None:
+            guess["lambda"][:] = lam - ref.get("lambda", lam.size)
+
+
+def stress_free_start(guess: dict[str, np.ndarray], ref, dx_prev: dict[str, np.ndarray]) -> bool:
+    """Every contact traction and interface displacement of the start (X0 + dX_prev) is zero."""
+    lam = ref.get("lambda", guess["lambda"].size) + dx_prev["lambda"]
+    u_m = ref.get("u_m", guess["u_m"].size) + dx_prev["u_m"]
+    return not np.any(lam) and not np.any(u_m)
+
+
+def background_loaded(model) -> bool:
+    """Whether the unfractured body is at equilibrium under the background stress
+    (``equations/loads.background_stress``): every outer side has the traction of the background
+    stress (``"traction"`` without a value) and the rock's weight is there exactly when the
+    stress is lithostatic. (With rock zones the background stress is still an equilibrium
+    stress, not necessarily the elastic one: the predictor stays a guess.)"""
+    from ..grids.mdgrid import SIDE_NAMES
+
+    sc = model.scene
+    sides = [sc.boundary.side(s).mechanics for s in SIDE_NAMES]
+    if not all(b.kind == "traction" and b.value is None for b in sides):
+        return False
+    return bool(sc.effects.gravity) == bool(sc.loads.lithostatic)
+
+
+def background_traction(model, ref, guess: dict[str, np.ndarray], params) -> np.ndarray | None:
+    """The contact traction (interleaved t, n per fracture cell, in t_char) of the background
+    stress at the fracture cells at the step's load factor, with the fracture pressure of the
+    start on the walls (force balance (4f): t_char lambda = R (sigma n) + p_f e_n); None where
+    the loads are not the background stress (:func:`background_loaded`)."""
+    from .loads import background_stress
+
+    if not background_loaded(model):
+        return None
+    fr = model.mdg.fracture
+    s = background_stress(model.scene, fr.cell_centers[:, 1]) * float(params.load_factor)
+    n, t = fr.normals, fr.tangents
+    sn = np.column_stack([s[:, 0] * n[:, 0] + s[:, 2] * n[:, 1], s[:, 2] * n[:, 0] + s[:, 1] * n[:, 1]])
+    p_f = 0.0
+    if "wall_pressure" in model.couplings and "p_f" in guess:
+        p_f = ref.get("p_f", guess["p_f"].size) + guess["p_f"]
+    lam = np.column_stack([np.einsum("ij,ij->i", sn, t), np.einsum("ij,ij->i", sn, n) + p_f])
+    return (lam / params.t_char).ravel()
+
+
+def _contact_pattern(model) -> dict[str, tuple[np.ndarray, tuple[int, int]]]:
+    """Structural pattern of a contact row (one per fracture cell) per unknown block, as sorted
+    keys row * ncols + col and the block shape: ``lambda``: the cell's two components;
+    ``u_m``: both components of the cell's interface cells (from the jump operator)."""
+    jump = model.operators["mechanics"].jump.tocoo()
+    nfc, nm2 = jump.shape[0] // 2, jump.shape[1]
+    cell = np.repeat(np.arange(nfc), 2)
+    lam_keys = cell * (2 * nfc) + np.tile(np.arange(2), nfc) + 2 * cell
+    r = np.repeat(jump.row // 2, 2)
+    c = (2 * (jump.col // 2))[:, None] + np.arange(2)[None, :]
+    um_keys = np.unique(r.astype(np.int64) * nm2 + c.ravel())
+    return {"lambda": (np.unique(lam_keys.astype(np.int64)), (nfc, 2 * nfc)), "u_m": (um_keys, (nfc, nm2))}
+
+
+def _on_pattern(block, pattern: tuple[np.ndarray, tuple[int, int]]) -> sps.csr_matrix:
+    """``block`` (a Jacobian block: Diag or CSR) as CSR on the union of its pattern and ``pattern``."""
+    keys, shape = pattern
+    b = sps.csr_matrix(block.tocsr() if hasattr(block, "tocsr") else block)
+    if b.shape != shape:
+        return b
+    b.sum_duplicates()
+    ncol = np.int64(shape[1])
+    own = np.repeat(np.arange(shape[0], dtype=np.int64), np.diff(b.indptr)) * ncol + b.indices
+    union = keys if own.size == 0 else np.union1d(keys, own)
+    data = np.zeros(union.size)
+    data[np.searchsorted(union, own)] = b.data
+    rows = union // ncol
+    indptr = np.concatenate([[0], np.cumsum(np.bincount(rows, minlength=shape[0]))])
+    return sps.csr_matrix((data, (union % ncol).astype(np.int32), indptr), shape=shape)
 
 
 def selector(n: int, k: int) -> sps.csr_matrix:

@@ -40,6 +40,7 @@ import numpy as np
 from ..constitutive.reference import ReferenceState
 from ..equations.dofs import DofMap
 from ..errors import InputError
+from ..solvers.linear import SolverStats
 from ..solvers.newton import NewtonError, NewtonResult
 
 
@@ -68,7 +69,7 @@ class InitializableModel(Protocol):
 
     def newton_options(self) -> Any: ...
 
-    def initial_guess(self, dx_prev: np.ndarray, ref: ReferenceState) -> np.ndarray: ...
+    def initial_guess(self, dx_prev: np.ndarray, ref: ReferenceState, params: Any = None) -> np.ndarray: ...
 
     def solve_step(self, ref: ReferenceState, dt: float, dx_prev: np.ndarray | None = None,
                    dx_guess: np.ndarray | None = None, params: Any = None, options: Any = None) -> NewtonResult: ...
@@ -78,6 +79,10 @@ class InitializableModel(Protocol):
 
     def at_rest_residual(self, ref: ReferenceState, params: Any = None,
                          dx: np.ndarray | None = None) -> tuple[float, float, str]: ...
+
+#: ``Model.config`` key under which the initializer switches the contact predictor on
+#: (``equations/contact.py``, ``Contact.predict``) for a fixed point with the improved first guess.
+PREDICTOR_KEY = "contact_predictor"
 
 #: Scene keys a schedule may name, and the model parameter each one sets.
 SCHEDULABLE = {
@@ -114,6 +119,8 @@ class InitIteration:
     frozen: int = 0  # cells frozen (and verified) by Newton's cycling guard
     increment_max: float = 0.0  # max |D dX| (the stopping rule's max norm)
     at_rest_residual: float | None = None  # max |R G| at rest, where the stopping rule checked it
+    factorizations: int = 0  # numeric factorizations of this step (failed attempts included)
+    linear_solves: int = 0  # linear solves (right-hand sides) of this step (failed attempts included)
 
     def to_dict(self) -> dict:
         return {"iteration": self.iteration, "increment_norm": self.increment_norm,
@@ -122,7 +129,8 @@ class InitIteration:
                 "seconds": self.seconds, "parameters": self.parameters, "cuts": self.cuts,
                 "time_step": self.time_step, "flips": self.flips, "load_factor": self.load_factor,
                 "frozen": self.frozen, "increment_max": self.increment_max,
-                "at_rest_residual": self.at_rest_residual}
+                "at_rest_residual": self.at_rest_residual, "factorizations": self.factorizations,
+                "linear_solves": self.linear_solves}
 
 
 @dataclass
@@ -192,15 +200,47 @@ class InitResult:
     #: its ``reason``, ``cells`` and per-iteration ``history`` of the failed step
     failure: NewtonError | None = None
     failure_cuts: int = 0
+    #: wall-clock seconds of the whole initialization (``initialize``)
+    seconds: float = 0.0
+    #: the linear-solver work of the whole initialization (failed attempts included): symbolic
+    #: analyses, numeric factorizations, reused factorizations, solves and their seconds
+    linear: SolverStats = field(default_factory=SolverStats)
+    #: seconds of one factorization of the model's Jacobian at X0 (``initialize(measure_lu=True)``,
+    #: :func:`factorization_seconds`: a fresh solver, analysis and numeric); None if not measured
+    lu_seconds: float | None = None
+    #: seconds of the solver's last factorization from a fresh analysis in the run (of the
+    #: matrix it factorized: the core without the rows the solver eliminates), free to know
+    lu_seconds_run: float | None = None
 
     @property
     def iterations(self) -> int:
         return len(self.history)
 
+    @property
+    def factorizations(self) -> int:
+        return self.linear.factorizations
+
+    @property
+    def linear_solves(self) -> int:
+        return self.linear.solves
+
+    @property
+    def lu_equivalents(self) -> float | None:
+        """The initialization's cost in factorizations: ``seconds / lu_seconds`` (the measured one
+        at X0, else the run's own fresh factorization ``lu_seconds_run``)."""
+        lu = self.lu_seconds or self.lu_seconds_run
+        return None if not lu else self.seconds / lu
+
+    def cost(self) -> dict:
+        """Counts and seconds of the linear algebra and the cost in LU-equivalents."""
+        return {"seconds": self.seconds, **self.linear.to_dict(), "lu_seconds": self.lu_seconds,
+                "lu_seconds_run": self.lu_seconds_run, "lu_equivalents": self.lu_equivalents,
+                "lu_basis": "X0" if self.lu_seconds else ("run" if self.lu_seconds_run else None)}
+
     def summary(self) -> dict:
         return {"method": self.method, "converged": self.converged, "stop_reason": self.stop_reason,
                 "iterations": [h.to_dict() for h in self.history],
-                "schedule": {k: list(v) for k, v in self.schedule.items()}}
+                "schedule": {k: list(v) for k, v in self.schedule.items()}, "cost": self.cost()}
 
 
 def check_schedule(schedule: dict[str, tuple[float, ...]]) -> None:
@@ -224,8 +264,87 @@ def initialize(model: InitializableModel, *, method: str | None = None, toleranc
                improved_first_guess: bool | None = None, schedule: dict | None = None,
                max_step_cuts: int | None = None, step_growth: float | None = None,
                drainage_growth: float | None = None,
-               on_iteration: Callable[[InitIteration], None] | None = None) -> InitResult:
-    """Reconstruct X0 (paper Algorithm 1) or run the naive initialization; see the module docstring."""
+               on_iteration: Callable[[InitIteration], None] | None = None,
+               measure_lu: bool = False) -> InitResult:
+    """Reconstruct X0 (paper Algorithm 1) or run the naive initialization; see the module docstring.
+
+    The result counts the linear-solver work (``InitResult.linear``) and times the whole run
+    (``seconds``); ``lu_seconds_run`` is the solver's last factorization from a fresh analysis
+    (``DirectSolver.lu_seconds``). ``measure_lu``: afterwards, time one factorization of the
+    Jacobian at X0 (:func:`factorization_seconds`, not part of ``seconds``) as ``lu_seconds``;
+    ``lu_equivalents`` is the cost in factorizations."""
+    t0 = time.perf_counter()
+    before = _solver_stats(model)
+    cfg = model.scene.initialization
+    # the contact predictor of the first step (equations/contact.py, Contact.predict) belongs to
+    # the improved first guess of the fixed point; the naive method and the plain algorithm
+    # (improved_first_guess = false) keep the closed start
+    predict = ((cfg.method if method is None else method) == "fixed_point"
+               and (cfg.improved_first_guess if improved_first_guess is None else improved_first_guess))
+    config = getattr(model, "config", None)
+    saved = config.get(PREDICTOR_KEY) if isinstance(config, dict) else None
+    if isinstance(config, dict):
+        config[PREDICTOR_KEY] = bool(predict)
+    try:
+        out = _initialize(model, method=method, tolerance=tolerance, max_iterations=max_iterations,
+                          pseudo_time_step=pseudo_time_step, improved_first_guess=improved_first_guess,
+                          schedule=schedule, max_step_cuts=max_step_cuts, step_growth=step_growth,
+                          drainage_growth=drainage_growth, on_iteration=on_iteration)
+    finally:
+        if isinstance(config, dict):
+            if saved is None:
+                config.pop(PREDICTOR_KEY, None)
+            else:
+                config[PREDICTOR_KEY] = saved
+    out.seconds = time.perf_counter() - t0
+    if before is not None:
+        out.linear = _solver_stats(model).since(before)
+        out.lu_seconds_run = getattr(model.solver, "lu_seconds", None)
+    if measure_lu:
+        out.lu_seconds = factorization_seconds(model, out.reference)
+    return out
+
+
+def _solver_stats(model) -> SolverStats | None:
+    solver = getattr(model, "solver", None)
+    stats = getattr(solver, "stats", None)
+    return stats.copy() if isinstance(stats, SolverStats) else None
+
+
+def factorization_seconds(model, reference: ReferenceState, *, repeat: int = 3, params: Any = None) -> float:
+    """Seconds of one factorization of the model's own Jacobian at ``reference`` (X0): Newton's
+    scaled matrix of a fixed-point step from dX = 0 there, factorized by a fresh solver of the
+    model's kind (analysis and numeric factorization), the fastest of ``repeat`` runs."""
+    import scipy.sparse as sps
+
+    from ..solvers.linear import DirectSolver
+
+    p = replace(model.params if params is None else params, pseudo_time=True)
+    z = np.zeros(model.unknowns.total)
+    dt = model.scene.initialization.pseudo_time_step
+    d, rs = model.newton_scaling(z, z, reference, dt, p)
+    _, jac = model.assemble(z, z, reference, dt, p)
+    jac = (sps.diags(rs) @ jac @ sps.diags(1.0 / d)).tocsr()
+    own = getattr(model, "solver", None)
+    backend = getattr(own, "requested", "auto")
+    best = float("inf")
+    for _ in range(max(1, repeat)):
+        solver = DirectSolver(backend, equilibrate=getattr(own, "equilibrate", False))
+        if backend in ("auto", "pardiso") and solver.backend == "pardiso" and jac.shape[0] >= solver.pardiso_min_size:
+            solver._handle()  # (the handle's creation is not part of a factorization)
+        t0 = time.perf_counter()
+        solver.factorize(jac)
+        best = min(best, time.perf_counter() - t0)
+        solver.release()
+    return best
+
+
+def _initialize(model: InitializableModel, *, method: str | None = None, tolerance: float | None = None,
+                max_iterations: int | None = None, pseudo_time_step: float | None = None,
+                improved_first_guess: bool | None = None, schedule: dict | None = None,
+                max_step_cuts: int | None = None, step_growth: float | None = None,
+                drainage_growth: float | None = None,
+                on_iteration: Callable[[InitIteration], None] | None = None) -> InitResult:
     cfg = model.scene.initialization
     method = cfg.method if method is None else method
     tol = cfg.tolerance if tolerance is None else tolerance
@@ -267,6 +386,7 @@ def initialize(model: InitializableModel, *, method: str | None = None, toleranc
         params = replace(parameters_at(model, sched, n), pseudo_time=True)
         if use_first_guess and n == 1:
             params = replace(params, decouple_flow=True)
+        work0 = _solver_stats(model)
         while True:
             step_dt, load = ctl.dt, ctl.load
             try:
@@ -309,7 +429,8 @@ def initialize(model: InitializableModel, *, method: str | None = None, toleranc
                             seconds=time.perf_counter() - t0,
                             parameters={k: float(getattr(params, SCHEDULABLE[k])) for k in sched},
                             cuts=cuts, time_step=step_dt, flips=res.flips, load_factor=load, frozen=res.frozen,
-                            increment_max=inc_max, at_rest_residual=None if at_rest is None else at_rest[0])
+                            increment_max=inc_max, at_rest_residual=None if at_rest is None else at_rest[0],
+                            **_step_work(model, work0))
         history.append(rec)
         result.seconds_assemble += res.seconds_assemble
         result.seconds_solve += res.seconds_solve
@@ -358,6 +479,7 @@ def _naive(model: InitializableModel, tol: float, nmax: int, ctl: StepControl, o
     last_rest = None  # the last at-rest check that failed
     for n in range(1, nmax + 1):
         t0 = time.perf_counter()
+        work0 = _solver_stats(model)
         while True:
             step_dt, load = ctl.dt, ctl.load
             params = replace(model.params, load_factor=load, load_factor_prev=ctl.done)  # dx_prev: at `done`
@@ -368,7 +490,7 @@ def _naive(model: InitializableModel, tol: float, nmax: int, ctl: StepControl, o
                 params = replace(params, decouple_flow=True, held_pressure=scaled)
                 parts = model.unknowns.split(dx.copy())
                 parts.update({k: v.copy() for k, v in scaled.items()})
-                guess = model.initial_guess(model.unknowns.join(parts), ref)
+                guess = model.initial_guess(model.unknowns.join(parts), ref, params)
             try:
                 opts = None if last_rest is None else replace(model.newton_options(), min_iterations=1)
                 res = model.solve_step(ref, step_dt, dx_prev=dx, params=params, dx_guess=guess, options=opts)
@@ -402,7 +524,8 @@ def _naive(model: InitializableModel, tol: float, nmax: int, ctl: StepControl, o
                                        for k, v in model.unknowns.split(scale * step).items()},
                             res.iterations, *counts, changed=max(changed, 0) if states is not None else 0,
                             seconds=time.perf_counter() - t0, parameters={}, cuts=cuts, time_step=step_dt,
-                            flips=res.flips, load_factor=load, frozen=res.frozen, increment_max=inc_max)
+                            flips=res.flips, load_factor=load, frozen=res.frozen, increment_max=inc_max,
+                            **_step_work(model, work0))
         history.append(rec)
         out.seconds_assemble += res.seconds_assemble
         out.seconds_solve += res.seconds_solve
@@ -422,6 +545,14 @@ def _naive(model: InitializableModel, tol: float, nmax: int, ctl: StepControl, o
         out.stop_reason = f"max_iterations: {nmax} steps without reaching equilibrium{rest}"
     out.reference = _naive_reference(model, ref, dx)
     return out
+
+
+def _step_work(model, before: SolverStats | None) -> dict[str, int]:
+    """The factorizations and linear solves since ``before`` (InitIteration fields)."""
+    if before is None:
+        return {}
+    d = _solver_stats(model).since(before)
+    return {"factorizations": d.factorizations, "linear_solves": d.solves}
 
 
 def _no_equilibrium(model: InitializableModel, params, error: NewtonError, cuts: int) -> str:

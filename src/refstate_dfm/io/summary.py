@@ -60,6 +60,28 @@ def _stats(v: np.ndarray) -> dict[str, float | None]:
     return {"min": float(v.min()), "median": float(np.median(v)), "max": float(v.max())}
 
 
+def _timings(timings: Mapping[str, float], init: Any) -> dict[str, float]:
+    """The caller's timings, with the initializer's own seconds and its factorizations' (issue 19)."""
+    out = dict(timings)
+    lin = getattr(init, "linear", None)
+    if getattr(init, "seconds", 0.0):
+        out.setdefault("initialize", float(init.seconds))
+    if lin is not None and lin.factorizations:
+        out.setdefault("factorize", float(lin.seconds_analysis + lin.seconds_factorization))
+    return out
+
+
+def _linear_solver(model: Any, init: Any) -> dict[str, Any]:
+    """Counts of the initializer's linear algebra and its cost in LU-equivalents
+    (``InitResult.cost``: analyses, numeric factorizations, reused ones, solves, seconds)."""
+    solver = getattr(model, "solver", None)
+    out: dict[str, Any] = {"backend": getattr(solver, "backend", None)}
+    cost = getattr(init, "cost", None)
+    if callable(cost):
+        out.update(cost())
+    return out
+
+
 def model_summary(model: Any, init: Any, *, timings: Mapping[str, float], run: Any = None) -> dict[str, Any]:
     """The summary.json content of an initialization (and optional forward run), DESIGN §7."""
     from .. import __version__
@@ -87,7 +109,8 @@ def model_summary(model: Any, init: Any, *, timings: Mapping[str, float], run: A
                         "open": h.open, "stick": h.stick, "slip": h.slip, "changed": h.changed,
                         "seconds": h.seconds, "increment_norms": h.increment_norms,
                         "parameters": h.parameters} for h in init.history],
-        "timings": dict(timings),
+        "timings": _timings(timings, init),
+        "linear_solver": _linear_solver(model, init),
         "fracture": {"aperture_mech": _stats(f.get("aperture_mech", [])),
                      "aperture_hydr": _stats(f.get("aperture_hydr", [])), **counts},
         "matrix": {"displacement_max": float(np.abs(f["displacement"]).max()) if "displacement" in f else None,

@@ -53,7 +53,7 @@ import numpy as np
 import scipy.sparse as sps
 
 from ..errors import NumericalError
-from .linear import DirectSolver, LinearSolverError
+from .linear import DirectSolver, LinearSolverError, SolverStats
 
 Residual = Callable[[np.ndarray], tuple[np.ndarray, sps.spmatrix]]
 REASONS = ("max_iterations", "cycling", "singular", "non_finite")
@@ -109,6 +109,17 @@ class NewtonResult:
     initial_residual_norm: float = 0.0
     frozen: int = 0  # cells frozen at convergence (their frozen states were verified)
     frozen_cells: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+    #: the linear-solver work of this solve (analyses, numeric factorizations, reuses, solves)
+    linear: SolverStats = field(default_factory=SolverStats)
+
+    @property
+    def factorizations(self) -> int:
+        """Numeric factorizations (a reused analysis or ordering included; reused factors not)."""
+        return self.linear.factorizations
+
+    @property
+    def linear_solves(self) -> int:
+        return self.linear.solves
 
     @property
     def seconds_assemble(self) -> float:
@@ -181,6 +192,8 @@ def newton(
     name_cols = describe_unknowns or name
     x = np.array(x0, dtype=float, copy=True)
     history: list[NewtonIteration] = []
+    solver = solver if solver is not None else DirectSolver(options.linear_solver)
+    stats0 = solver.stats.copy()
     guard = freeze is not None and state is not None and options.freeze_after > 0
     t0 = time.perf_counter()
     if guard:
@@ -199,7 +212,6 @@ def newton(
     frozen = None if s_prev is None else np.full(s_prev.size, -1, dtype=int)
     ever_frozen = np.zeros(0, dtype=int)
     verify_failed = False
-    solver = solver if solver is not None else DirectSolver(options.linear_solver)
     for it in range(1, options.max_iterations + 1):
         t1 = time.perf_counter()
         try:
@@ -251,6 +263,7 @@ def newton(
             if n_frozen == 0:
                 history.append(NewtonIteration(it, rnorm, inc, step, _counts(s), changed, t_asm, t_sol, 0))
                 result.x, result.converged, result.iterations = x, True, it
+                result.linear = solver.stats.since(stats0)
                 return result
             # verification of the frozen states: the true residual at the solution
             t3 = time.perf_counter()
@@ -266,6 +279,7 @@ def newton(
                 log.info("Newton converged with %d frozen cells (frozen states verified)", cells.size)
                 result.x, result.converged, result.iterations = x, True, it
                 result.frozen, result.frozen_cells = int(cells.size), cells
+                result.linear = solver.stats.since(stats0)
                 return result
             log.info("frozen states of cells %s are inconsistent (true residual %.3e): unfrozen",
                      cells[:20].tolist(), rnorm)
