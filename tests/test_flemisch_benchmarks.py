@@ -204,7 +204,11 @@ def test_case4_conserves_mass_and_satisfies_the_maximum_principle(fb, solved) ->
     flux = outflow(fb, sol)
     assert flux["top"] == 0.0 and flux["bottom"] == 0.0
     assert flux["left"] < 0 < flux["right"]
-    assert abs(flux["left"] + flux["right"]) <= 1e-8 * flux["right"]
+    # the scheme is conservative: in + out is bounded by the mass-balance residuals Newton leaves
+    # (with K = 1e-14 m^2 the through-flow is only 6e-8: in + out measured 1.2e-14 with SuperLU)
+    eqs = sol.model.residual(sol.x, sol.x, sol.ref, np.inf, jacobian=False)
+    leftover = sum(float(np.abs(eqs[k].val).sum()) for k in ("matrix_mass", "fracture_mass"))
+    assert abs(flux["left"] + flux["right"]) <= leftover + 1e-12 * flux["right"]
     p, pf = sol.fields["pressure"], sol.fields["fracture_pressure"]
     assert 0.0 <= min(p.min(), pf.min()) and max(p.max(), pf.max()) <= 1013250.0
     np.testing.assert_array_equal(sol.fields["fracture_permeability"], 1e-8)

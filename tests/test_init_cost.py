@@ -267,3 +267,26 @@ def test_a_pattern_sequence_keeps_the_stored_pattern_intact(backend: str) -> Non
             pat = s._pattern
             keys = pat.keys().copy()
             np.testing.assert_array_equal(_Pattern._keys_of(pat.indptr, pat.indices, n), keys)
+
+
+@pytest.mark.parametrize("backend", BACKENDS)
+def test_an_old_factorization_is_freed_at_once(backend: str) -> None:
+    """No reference cycle keeps the previous factors alive while the next ones are made (peak
+    memory: measured, SuperLU at 1 m / 30 m held two factorizations, 1240 MB instead of 570)."""
+    import gc
+    import weakref
+
+    a = _matrix(300)
+    s = DirectSolver(backend)
+    enabled = gc.isenabled()
+    gc.disable()
+    try:
+        f = s.factorize(a)
+        f(np.ones(300))
+        ref = weakref.ref(f)
+        del f
+        s.factorize(a * 2.0)
+        assert ref() is None
+    finally:
+        if enabled:
+            gc.enable()

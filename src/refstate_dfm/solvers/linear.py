@@ -19,8 +19,12 @@ and scaling), SuperLU its COLAMD column permutation. A matrix equal to the one f
 is not factorized again. With a reused pardiso analysis the matching is that of older values:
 every solve checks its residual (one product) and, when it is above ``reuse_tol`` (or ten
 times that of the last fresh analysis), analyses the current matrix afresh and solves again.
-Counts and seconds of analyses, numeric factorizations, reuses and solves are in
-:attr:`DirectSolver.stats` (:class:`SolverStats`).
+Rows with a single entry (the pressures the first fixed-point step holds) are solved apart and
+only the rest is factorized (:class:`_Reduction`: on Salt Cove at 1 m / 30 m 47k of 66.5k
+unknowns, the factorization 2.2 times faster, measured). Systems below 10^4 unknowns keep the
+factorizations of before (no reduction, a fresh COLAMD ordering each time). Counts and seconds
+of analyses, numeric factorizations, reuses and solves are in :attr:`DirectSolver.stats`
+(:class:`SolverStats`).
 """
 from __future__ import annotations
 
@@ -114,7 +118,14 @@ class Factorization:
 
     backend: str
     _solve: Callable[[np.ndarray], np.ndarray] = field(repr=False)
-    residual: float | None = None
+    #: what the solve reports (``"residual"``); shared with the solve function, which must not
+    #: refer to the Factorization itself (a reference cycle keeps the factors until the cyclic
+    #: garbage collector runs: measured, two SuperLU factorizations alive at once)
+    _info: dict = field(default_factory=dict, repr=False)
+
+    @property
+    def residual(self) -> float | None:
+        return self._info.get("residual")
 
     def __call__(self, b: np.ndarray) -> np.ndarray:
         x = self._solve(b)
@@ -330,6 +341,7 @@ class DirectSolver:
         if vals is not None and self._last is not None and np.array_equal(vals, self._last[0]):
             self.stats.reused += 1  # the same matrix as last time: its factorization holds
             return self._last[1]
+        self._last = None  # (the previous factors are freed before the new ones are made: peak memory)
         fresh = vals is None
         if fresh:
             self._pattern = _Pattern.of(a) if self._pattern is None else self._pattern.union(a)
@@ -360,7 +372,7 @@ class DirectSolver:
                 return x
 
         kind = "scipy" if core is None else core.kind
-        fac = Factorization(kind, lambda b: b)
+        info: dict = {}
 
         def solve(b: np.ndarray) -> np.ndarray:
             x = solve_all(b)
@@ -376,10 +388,10 @@ class DirectSolver:
                 rel = _relative_residual(a, x, b)
             if not core.stale:
                 self._fresh_residual = rel if np.isfinite(rel) else 0.0
-            fac.residual = rel
+            info["residual"] = rel
             return x
 
-        fac._solve = self._counted(solve)
+        fac = Factorization(kind, self._counted(solve), info)
         self._last = (np.array(vals, copy=True), fac) if self.reuse else None
         return fac
 

@@ -8,7 +8,9 @@ Convergence: ``|D_r r|_rms <= residual_tol`` and either ``|D_x dx|_rms <= increm
 the iteration was a full step that changed no contact state (then the semi-smooth
 linearization was exact on the current branch, so a small residual is conclusive). ``D_r``,
 ``D_x`` are diagonal scalings (default 1). A point whose scaled residual is already below the
-tolerance is accepted with zero iterations.
+tolerance is accepted with zero iterations, and no linear system is solved (the initializer's
+steps that start at rest cost one assembly). ``NewtonResult.linear`` counts the solver's work
+(analyses, numeric factorizations, reused ones, solves; ``solvers.linear.SolverStats``).
 
 With ``roundoff`` > 0 the residual tolerance is never below ``roundoff eps |x|_inf``: with rows
 equilibrated to unit max entry the residual cannot be evaluated more accurately than that (it
