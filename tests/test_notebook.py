@@ -13,13 +13,12 @@ from __future__ import annotations
 
 import importlib.resources
 import json
-import os
 import re
-import subprocess
-import sys
 from pathlib import Path
 
 import pytest
+
+from notebooks import execute_notebook
 
 REPO = Path(__file__).resolve().parents[1]
 NOTEBOOK = REPO / "examples" / "salt_cove.py"
@@ -29,34 +28,7 @@ def _execute(out_dir: Path, data_dir: Path, cwd: Path) -> str:
     """Run the notebook with the working directory ``cwd``; return which runner was used."""
     env = {"SALT_COVE_OUT": str(out_dir), "SALT_COVE_RESOLUTION": "coarse", "REFSTATE_DFM_DATA": str(data_dir),
            "MPLBACKEND": "Agg"}
-    jupytext = pytest.importorskip("jupytext")
-    nbclient = pytest.importorskip("nbclient")
-    from jupyter_client.kernelspec import KernelSpecManager, NoSuchKernel
-
-    try:
-        KernelSpecManager().get_kernel_spec("python3")
-        have_kernel = True
-    except NoSuchKernel:
-        have_kernel = False
-    if have_kernel:
-        nb = jupytext.read(NOTEBOOK)
-        old = {k: os.environ.get(k) for k in env}
-        os.environ.update(env)
-        try:
-            client = nbclient.NotebookClient(nb, kernel_name="python3", timeout=600,
-                                             resources={"metadata": {"path": str(cwd)}})
-            client.execute()
-        finally:
-            for k, v in old.items():
-                if v is None:
-                    os.environ.pop(k, None)
-                else:
-                    os.environ[k] = v
-        return "nbclient"
-    code = f"import runpy; runpy.run_path({str(NOTEBOOK)!r}, run_name='__main__')"
-    subprocess.run([sys.executable, "-c", code], cwd=cwd, env={**os.environ, **env}, check=True,
-                   timeout=600)
-    return "runpy"
+    return execute_notebook(NOTEBOOK, env, cwd, timeout=600)
 
 
 @pytest.fixture(scope="module")
