@@ -133,7 +133,9 @@ def main() -> None:
         per = np.array([r.seconds for r in res.records])
         cpu = np.array([r.cpu_seconds for r in res.records])
         newton = res.dataset["newton_iterations"].values
-        print(f"{workers} worker(s) (load average before {load:.2f}): {wall:.1f} s for {args.samples} samples "
+        busy = cpu.sum() / (res.timings["samples"] * workers)  # < 1: the workers waited (other load, the ends)
+        print(f"{workers} worker(s) (load average before {load:.2f}, CPU use of the workers {busy:.2f}): "
+              f"{wall:.1f} s for {args.samples} samples "
               f"({len(res.failures)} failed): {wall / args.samples:.2f} s per sample; in the worker per sample: "
               f"median {np.median(per):.2f} s wall, {np.median(cpu):.2f} s CPU (first sample {per[0]:.2f} s, "
               f"with the base model); Newton per sample {newton.min():.0f}-{newton.max():.0f}; "
