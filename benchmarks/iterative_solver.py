@@ -1,0 +1,190 @@
+"""Block-preconditioned GMRES (``solver.linear_solver = "iterative"``) against the direct solver on
+Salt Cove: Krylov iterations per Newton step, time and peak memory, per mesh size and regime.
+
+    python benchmarks/iterative_solver.py [--sizes 6/120 4/80 2/60 1/10.8] [--regimes stick slip k1e6]
+                                          [--solvers iterative pardiso] [--out docs/figures/iterative]
+    python benchmarks/iterative_solver.py --scale [--scale-size 0.5/1.8] [--timeout 1500]
+
+Every (size, regime, solver) runs in its own process (its peak resident memory is its own,
+``resource.getrusage``). Sizes are ``h_fracture/h_far`` overrides of the demo Salt Cove scene
+(``benchmarks/salt_cove_init.py``). Regimes: ``stick`` (the scene: friction 0.6), ``slip``
+(``fracture.friction = 0.1``), ``k1e6`` (matrix permeability 1e6 times the fracture normal
+permeability, ``rock.permeability = 4.29e-12``). Writes ``results.json``, ``table.txt`` (markdown) and
+``time_memory.png`` (time and memory vs cells, both solvers) to ``--out``. ``--scale``: one
+initialization at ``--scale-size`` with the iterative solver, with progress on stderr (mesh,
+discretization, each Newton solve) and the totals; stopped after ``--timeout`` seconds.
+Absolute times depend on the machine and its load (printed); read the ratios. Not a test.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import resource
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+REGIMES = {"stick": {}, "slip": {"fracture.friction": 0.1}, "k1e6": {"rock.permeability": 4.29e-12}}
+
+
+def _load() -> str:
+    return " / ".join(f"{v:.1f}" for v in os.getloadavg())
+
+
+def run_case(size: str, regime: str, solver: str) -> dict:
+    import refstate_dfm as rd
+    from refstate_dfm.cli import demo_scene
+
+    hf, hfar = (float(v) for v in size.split("/"))
+    over = {"mesh.h_fracture": hf, "mesh.h_far": hfar, "solver.linear_solver": solver, **REGIMES[regime]}
+    scene, _ = demo_scene(over)
+    t0 = time.perf_counter()
+    model = rd.build(scene)
+    t_build = time.perf_counter() - t0
+    init = model.initialize()
+    total = time.perf_counter() - t0
+    newton = [h.newton_iterations for h in init.history]
+    k = getattr(model.solver, "krylov", None)
+    last = init.history[-1] if init.history else None
+    out = {"size": size, "regime": regime, "solver": solver, "cells": model.mdg.matrix.num_cells,
+           "fracture_cells": model.mdg.fracture.num_cells, "unknowns": model.unknowns.total,
+           "converged": bool(init.converged), "newton": newton, "seconds_total": total,
+           "seconds_build": t_build, "seconds_solve": model.timings.get("solve", 0.0),
+           "seconds_discretize": model.timings.get("discretize", 0.0), "seconds_mesh": model.timings.get("mesh", 0.0),
+           "newton_steps": int(sum(newton)),
+           "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, "load": _load(),
+           "states": None if last is None else [last.open, last.stick, last.slip]}
+    if k is not None:
+        out["krylov"] = k.to_dict()
+        out["krylov_iterations"] = list(k.iterations)
+    return out
+
+
+def _plot(rows: list[dict], out: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(1, 2, figsize=(10, 4))
+    for solver, mk in (("iterative", "o-"), ("pardiso", "s--"), ("direct", "^:")):
+        rs = sorted((r for r in rows if r["solver"] == solver and r["regime"] == "stick" and "error" not in r),
+                    key=lambda r: r["cells"])
+        if not rs:
+            continue
+        c = [r["cells"] for r in rs]
+        ax[0].loglog(c, [r["seconds_solve"] / max(r["newton_steps"], 1) for r in rs], mk, label=solver)
+        ax[1].loglog(c, [r["peak_mb"] for r in rs], mk, label=solver)
+    ax[0].set(xlabel="matrix cells", ylabel="linear-solve seconds per Newton step")
+    ax[1].set(xlabel="matrix cells", ylabel="peak resident memory (MB)")
+    for a in ax:
+        a.legend()
+        a.grid(True, which="both", alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(out / "time_memory.png", dpi=120)
+
+
+def _table(rows: list[dict]) -> str:
+    lines = ["| size h_f/h_far | regime | solver | cells | unknowns | Newton | Krylov it./step mean (max) | "
+             "solve s/step | total s | peak MB | load |", "|" + "---|" * 11]
+    for r in rows:
+        if "error" in r:
+            lines.append(f"| {r['size']} | {r['regime']} | {r['solver']} | – | – | failed: {r['error'][:80]} |"
+                         " | | | | |")
+            continue
+        k = r.get("krylov")
+        kr = f"{k['iterations_mean']:.0f} ({k['iterations_max']})" if k else "–"
+        lines.append(f"| {r['size']} | {r['regime']} | {r['solver']} | {r['cells']} | {r['unknowns']} | "
+                     f"{r['newton']} | {kr} | {r['seconds_solve'] / max(r['newton_steps'], 1):.2f} | "
+                     f"{r['seconds_total']:.1f} | {r['peak_mb']:.0f} | {r['load']} |")
+    return "\n".join(lines) + "\n"
+
+
+def scale(size: str) -> None:
+    import logging
+
+    logging.basicConfig(level=logging.INFO, stream=sys.stderr, format="%(asctime)s %(name)s %(message)s")
+    import refstate_dfm as rd
+    from refstate_dfm.cli import demo_scene
+
+    hf, hfar = (float(v) for v in size.split("/"))
+    scene, _ = demo_scene({"mesh.h_fracture": hf, "mesh.h_far": hfar, "solver.linear_solver": "iterative"})
+    t0 = time.perf_counter()
+    model = rd.build(scene)
+    nc = model.mdg.matrix.num_cells
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(f"[scale] built: {nc} matrix cells, {model.mdg.fracture.num_cells} fracture cells, "
+          f"{model.unknowns.total} unknowns; mesh {model.timings['mesh']:.1f} s, discretize "
+          f"{model.timings['discretize']:.1f} s ({1e6 * model.timings['discretize'] / nc:.1f} us/cell); "
+          f"peak {rss:.0f} MB; load {_load()}", file=sys.stderr, flush=True)
+    solver = model.solver
+    real = solver.factorize
+
+    def logged(a):
+        t1 = time.perf_counter()
+        fac = real(a)
+        print(f"[scale] preconditioner setup {time.perf_counter() - t1:.1f} s", file=sys.stderr, flush=True)
+
+        def call(b):
+            t2 = time.perf_counter()
+            x = fac(b)
+            print(f"[scale] GMRES {solver.krylov.iterations[-1]} iterations, {time.perf_counter() - t2:.1f} s; "
+                  f"peak {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB", file=sys.stderr,
+                  flush=True)
+            return x
+
+        return call
+
+    solver.factorize = logged
+    init = model.initialize()
+    total = time.perf_counter() - t0
+    t = model.timings
+    print(json.dumps({"cells": nc, "unknowns": model.unknowns.total, "converged": bool(init.converged),
+                      "seconds_total": total, "seconds_solve": t.get("solve"), "solve_share": t.get("solve", 0) / total,
+                      "seconds_mesh": t.get("mesh"), "seconds_discretize": t.get("discretize"),
+                      "discretize_us_per_cell": 1e6 * t.get("discretize", 0) / nc,
+                      "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
+                      "krylov": solver.krylov.to_dict(), "load": _load()}))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--sizes", nargs="+", default=["6/120", "4/80", "2/60", "1/10.8"])
+    ap.add_argument("--regimes", nargs="+", default=list(REGIMES), choices=list(REGIMES))
+    ap.add_argument("--solvers", nargs="+", default=["iterative", "pardiso"])
+    ap.add_argument("--out", default="docs/figures/iterative")
+    ap.add_argument("--case", nargs=3, metavar=("SIZE", "REGIME", "SOLVER"), help=argparse.SUPPRESS)
+    ap.add_argument("--scale", action="store_true")
+    ap.add_argument("--scale-size", default="0.5/1.8")
+    ap.add_argument("--timeout", type=float, default=1500.0)
+    args = ap.parse_args()
+    if args.case:
+        print(json.dumps(run_case(*args.case)))
+        return
+    if args.scale:
+        scale(args.scale_size)
+        return
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    rows = []
+    for size in args.sizes:
+        for regime in args.regimes:
+            for solver in args.solvers:
+                cmd = [sys.executable, __file__, "--case", size, regime, solver]
+                try:
+                    p = subprocess.run(cmd, capture_output=True, text=True, timeout=args.timeout)
+                    row = json.loads(p.stdout.strip().splitlines()[-1]) if p.returncode == 0 else \
+                        {"size": size, "regime": regime, "solver": solver, "error": p.stderr.strip()[-300:]}
+                except subprocess.TimeoutExpired:
+                    row = {"size": size, "regime": regime, "solver": solver, "error": f"timeout {args.timeout} s"}
+                rows.append(row)
+                print(_table([row]).splitlines()[-1], flush=True)
+                (out / "results.json").write_text(json.dumps(rows, indent=1))  # (kept after every case)
+    (out / "table.txt").write_text(_table(rows))
+    _plot(rows, out)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,202 @@
+"""The block-preconditioned GMRES solver (issue 17, ``solvers/iterative.py``): the same X0 and
+Newton iterations as the direct solver, the preconditioner in every contact state, the direct
+fallback and its warning, the hard-case registry with the iterative solver."""
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+
+import numpy as np
+import pytest
+import scipy.sparse as sps
+import scipy.sparse.linalg as spla
+
+import refstate_dfm as rd
+from refstate_dfm.scene import SceneError, load_scene
+from refstate_dfm.solvers.blocks import block_layout
+from refstate_dfm.solvers.factory import make_linear_solver
+from refstate_dfm.solvers.iterative import (
+    IterativeFallbackWarning,
+    IterativeSolver,
+    gmres_right,
+)
+from refstate_dfm.solvers.linear import DirectSolver, LinearSolverError
+
+SCENES = Path(__file__).resolve().parents[1] / "examples" / "scenes"
+
+
+def _init(name: str, solver: str, **over):
+    scene = load_scene(SCENES / f"{name}.toml").replace(**{"solver.linear_solver": solver, **over})
+    model = rd.build(scene)
+    return model, model.initialize()
+
+
+@pytest.mark.parametrize("name", ["single_fracture", "x_intersection"])
+def test_same_x0_and_newton_iterations_as_direct(name):
+    md, direct = _init(name, "direct")
+    mi, it = _init(name, "iterative")
+    assert isinstance(mi.solver, IterativeSolver)
+    assert direct.converged and it.converged
+    assert [h.newton_iterations for h in it.history] == [h.newton_iterations for h in direct.history]
+    # the linear residuals are below a tenth of Newton's tolerance: X0 agrees to that effect
+    # (Newton's tolerance 1e-10 on nondimensional unknowns of size ~1: relative 1e-7 is generous
+    # for the fields of size one and more; the rigid-mode multipliers are round-off, ~1e-12)
+    d = md.increment_scale()
+    xd = d * md.unknowns.join(direct.reference.values)
+    xi = d * mi.unknowns.join(it.reference.values)
+    assert np.abs(xi - xd).max() <= 1e-6 * max(np.abs(xd).max(), 1.0)
+    k = mi.solver.krylov
+    assert k.failures == 0 and k.fallbacks == 0 and len(k.iterations) == it.linear.solves
+
+
+def _jacobian(name: str = "single_fracture"):
+    """Newton's first scaled Jacobian and residual of the scene's initialization, and the model."""
+    model = rd.build(load_scene(SCENES / f"{name}.toml"))
+    seen = []
+    real = model.solver.factorize
+
+    def spy(a):
+        fac = real(a)
+
+        def call(r):
+            seen.append((sps.csr_matrix(a).copy(), np.array(r)))
+            return fac(r)
+
+        return call
+
+    model.solver.factorize = spy
+    model.initialize()
+    return model, seen[0]
+
+
+def _with_state(model, a: sps.csr_matrix, state: str) -> sps.csr_matrix:
+    """``a`` with every contact row pair set to the linearization of one contact state: open
+    (lambda = 0), stick (the jump fixed: the stick rows of the start, lambda absent), slip (the
+    normal row on the jump, the tangential row lambda_t + mu lambda_n)."""
+    lay = block_layout(model)
+    cn, ct = lay.rows_of("contact_normal"), lay.rows_of("contact_tangential")
+    lam = lay.cols_of("lambda").reshape(-1, 2)
+    a = a.tolil(copy=True)
+    for k, (rn, rt) in enumerate(zip(cn, ct)):
+        if state == "open":
+            a.rows[rn], a.data[rn] = [int(lam[k, 0]), int(lam[k, 1])], [0.0, 1.0]
+            a.rows[rt], a.data[rt] = [int(lam[k, 0]), int(lam[k, 1])], [1.0, 0.0]
+        else:
+            for r in (rn, rt) if state == "stick" else (rn,):  # drop the lambda entries
+                keep = [(c, v) for c, v in zip(a.rows[r], a.data[r]) if c not in (lam[k, 0], lam[k, 1])]
+                a.rows[r], a.data[r] = [c for c, _ in keep], [v for _, v in keep]
+            if state == "slip":
+                a.rows[rt], a.data[rt] = sorted([int(lam[k, 0]), int(lam[k, 1])]), [1.0, 0.6]
+    return a.tocsr()
+
+
+@pytest.mark.parametrize("state", ["open", "stick", "slip"])
+def test_preconditioner_in_every_contact_state(state):
+    model, (a, r) = _jacobian()
+    m = _with_state(model, a, state)
+    x_ref = spla.spsolve(m.tocsc(), r)
+    solver = IterativeSolver(block_layout(model), tolerance=1e-10, max_iterations=600, restart=100, fallback=False)
+    x = solver.factorize(m)(r)
+    assert np.linalg.norm(m @ x - r) <= 1e-10 * np.linalg.norm(r) * 1.0001
+    assert np.abs(x - x_ref).max() <= 1e-6 * np.abs(x_ref).max()  # cond(m) ~ 1e4 times the residual
+    assert solver.krylov.fallbacks == 0
+
+
+def test_fallback_warns_and_is_correct_and_can_be_disabled():
+    model, (a, r) = _jacobian()
+    lay = block_layout(model)
+    x_ref = DirectSolver("scipy", equilibrate=True).factorize(a)(r)
+    solver = IterativeSolver(lay, tolerance=1e-12, max_iterations=2, restart=2)
+    with pytest.warns(IterativeFallbackWarning, match="residual history"):
+        x = solver.factorize(a)(r)
+    np.testing.assert_allclose(x, x_ref, rtol=0, atol=1e-9 * np.abs(x_ref).max())
+    assert solver.krylov.fallbacks == 1 and solver.krylov.failures == 1
+    strict = IterativeSolver(lay, tolerance=1e-12, max_iterations=2, restart=2, fallback=False)
+    with pytest.raises(LinearSolverError, match="residual history"):
+        strict.factorize(a)(r)
+    small = IterativeSolver(lay, tolerance=1e-12, max_iterations=2, restart=2, fallback_max_size=10)
+    with pytest.raises(LinearSolverError, match="fallback_max_size"):
+        small.factorize(a)(r)
+
+
+def test_newton_fails_loudly_without_fallback():
+    """A Newton run whose GMRES cannot converge raises (no silent wrong step)."""
+    scene = load_scene(SCENES / "single_fracture.toml").replace(
+        **{"solver.linear_solver": "iterative", "solver.gmres_max_iterations": 1, "solver.gmres_restart": 1})
+    model = rd.build(scene)
+    model.solver.fallback = False
+    init = model.initialize()
+    assert not init.converged
+    assert "GMRES did not converge" in init.stop_reason and "residual history" in init.stop_reason
+    assert model.solver.krylov.failures >= 1 and model.solver.krylov.fallbacks == 0
+
+
+def test_gmres_right_matches_a_direct_solve():
+    rng = np.random.default_rng(3)
+    n = 200
+    a = sps.random(n, n, density=0.02, random_state=rng) + sps.diags(np.linspace(1, 10, n))
+    a = a.tocsr()
+    b = rng.standard_normal(n)
+    d = 1.0 / a.diagonal()
+    res = gmres_right(a.dot, lambda v: d * v, b, rtol=1e-12, restart=15, max_iterations=500)
+    assert res.converged
+    assert np.linalg.norm(a @ res.x - b) <= 1e-12 * np.linalg.norm(b)
+    assert abs(res.history[-1] - np.linalg.norm(a @ res.x - b)) <= 1e-9 * np.linalg.norm(b)
+
+
+def test_scene_keys_and_factory():
+    scene = load_scene(SCENES / "single_fracture.toml")
+    assert scene.solver.gmres_restart == 40 and scene.solver.gmres_tolerance == 1e-8
+    with pytest.raises(SceneError):
+        scene.replace(**{"solver.linear_solver": "cg"})
+    with pytest.raises(SceneError):
+        scene.replace(**{"solver.gmres_restart": 0})
+    model = rd.build(scene)
+    assert isinstance(model.solver, DirectSolver)  # "auto" is direct at every size (solvers/factory.py)
+    it = make_linear_solver("iterative", model)
+    assert isinstance(it, IterativeSolver) and it.restart == 40
+    assert it.atol == pytest.approx(0.1 * scene.solver.newton_tolerance * model.unknowns.total ** 0.5)
+    other = model.with_scene(scene.replace(**{"solver.linear_solver": "iterative", "solver.gmres_restart": 7}))
+    assert isinstance(other.solver, IterativeSolver) and other.solver.restart == 7
+
+
+def test_summary_reports_krylov_iterations():
+    from refstate_dfm.io.summary import _linear_solver
+
+    model, init = _init("single_fracture", "iterative")
+    out = _linear_solver(model, init)
+    assert out["backend"] == "iterative"
+    assert out["krylov"]["iterations_max"] >= out["krylov"]["iterations_mean"] > 0
+
+
+HARD_SUBSET = ("zero_friction", "floating_block")
+
+
+@pytest.mark.parametrize("name", HARD_SUBSET)
+def test_hard_cases_with_the_iterative_solver(name):
+    from refstate_dfm.studies.hard_cases import run_hard_case
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        r = run_hard_case(name, **{"solver.linear_solver": "iterative"})
+    assert r.as_expected, (r.outcome, r.message[:300], r.notes)
+    fell = [w for w in caught if issubclass(w.category, IterativeFallbackWarning)]
+    assert not fell, [str(w.message)[:200] for w in fell]
+
+
+@pytest.mark.slow
+def test_hard_case_registry_with_the_iterative_solver():
+    """Every registered case has its expected outcome with the iterative solver (fallbacks allowed
+    and named: the test prints them)."""
+    from refstate_dfm.studies.hard_cases import CASES, run_hard_case
+
+    bad = []
+    for name in CASES:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            r = run_hard_case(name, **{"solver.linear_solver": "iterative"})
+        n_fb = sum(issubclass(w.category, IterativeFallbackWarning) for w in caught)
+        print(f"{name}: as_expected={r.as_expected} fallbacks={n_fb}")
+        if not r.as_expected:
+            bad.append(name)
+    assert not bad, bad
