@@ -54,3 +54,22 @@ flow = {{ pressure = 1.0e6 }}
 flow = {{ pressure = 0.0 }}
 {extra}
 """
+
+
+#: Two crossing fractures in a 10 m box under a compressive stress, mechanics only (the CLI's tiny scene).
+TINY = """
+[domain]
+box = [0.0, 0.0, 10.0, 10.0]
+[fractures]
+segments = [[3.0, 3.0, 7.0, 6.0], [3.0, 6.0, 7.0, 3.0]]
+[mesh]
+h_fracture = 0.5
+h_far = 2.0
+[effects]
+flow = false
+gravity = false
+[loads]
+stress = [-1.0e6, -2.0e6, 0.0]
+lithostatic = false
+hydrostatic = false
+"""

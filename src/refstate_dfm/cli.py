@@ -202,9 +202,18 @@ def _init_job(scene: Scene, args: argparse.Namespace, extra: dict[str, Any], for
     show = sys.stderr.isatty() and not args.json
     t0 = time.perf_counter()
     with _stdout_to_stderr(args.json):
-        model = build(scene, quiet=True)
-        with _iteration_display(show, scene.initialization.max_iterations) as on_iteration:
-            init = model.initialize(on_iteration=on_iteration)
+        from .indicators import adapt, error_indicators
+
+        adapted = None
+        if getattr(args, "adapt", False):  # solve, indicators, remesh once, re-initialize (indicators.adapt)
+            with _iteration_display(show, scene.initialization.max_iterations) as on_iteration:
+                adapted = adapt(scene, target_error=args.target_error, on_iteration=on_iteration)
+            model, init, indicators = adapted.model, adapted.init, adapted.indicators
+        else:
+            model = build(scene, quiet=True)
+            with _iteration_display(show, scene.initialization.max_iterations) as on_iteration:
+                init = model.initialize(on_iteration=on_iteration)
+            indicators = error_indicators(model, init.reference)
         run = model.run(init.reference) if forward and init.converged else None
         t = model.timings
         timings = {"mesh": t.get("mesh", 0.0), "discretize": t.get("discretize", 0.0),
@@ -212,7 +221,8 @@ def _init_job(scene: Scene, args: argparse.Namespace, extra: dict[str, Any], for
         timings["total"] = time.perf_counter() - t0
         if run is not None:
             timings["run"] = t.get("run", 0.0)
-        summary = model_summary(model, init, timings=timings, run=run)
+        summary = model_summary(model, init, timings=timings, run=run, indicators=indicators,
+                                adapt=None if adapted is None else adapted.summary())
         summary.update(extra)
         if getattr(args, "diagnostics", False):  # Jacobian scaling at X0 (solvers.diagnostics)
             from .solvers.diagnostics import scaling_report
@@ -224,18 +234,35 @@ def _init_job(scene: Scene, args: argparse.Namespace, extra: dict[str, Any], for
             summary["cleaning"] = model.mesh_report.cleaning.to_dict()
         if out is not None:
             summary["out"] = str(out)
-            _write_outputs(out, summary, _init_writers(model, init, run))
+            _write_outputs(out, summary, _init_writers(model, init, run, indicators))
     return summary
 
 
-def _init_writers(model: Any, init: Any, run: Any) -> list[Callable[[Path], list[Path] | Path]]:
+def _export_with_indicators(model: Any, ref: Any, d: Path, indicators: dict[str, np.ndarray]) -> list[Path]:
+    """``model.export`` plus the error indicators as cell fields ``error_indicator_<quantity>``."""
+    from .io.vtk import append_cell_data
+
+    paths = model.export(ref, d)
+    n = model.mdg.matrix.num_cells
+    matrix = {f"error_indicator_{k}": v for k, v in indicators.items() if not k.startswith("fracture_")
+              and np.size(v) == n}
+    frac = {f"error_indicator_{k[len('fracture_'):]}": v for k, v in indicators.items() if k.startswith("fracture_")}
+    for path in paths:
+        data = matrix if path.name == "matrix.vtu" else frac if path.name == "fractures.vtu" else {}
+        if data:
+            append_cell_data(path, data)
+    return paths
+
+
+def _init_writers(model: Any, init: Any, run: Any,
+                  indicators: dict[str, np.ndarray] | None = None) -> list[Callable[[Path], list[Path] | Path]]:
     from .io.plotting import network_bbox, plot_cell_field, plot_fracture_field, plot_history, plot_mesh
 
     f = model.fields(init.reference)
     mdg = model.mdg
     zoom = network_bbox(mdg.fracture.nodes, pad=0.15) if mdg.fracture.num_cells else None
     writers: list[Callable[[Path], list[Path] | Path]] = [
-        lambda d: model.export(init.reference, d),
+        lambda d: _export_with_indicators(model, init.reference, d, indicators or {}),
         lambda d: plot_history(init, d / "initializer.png"),
         lambda d: plot_mesh(mdg, d / "mesh.png"),
     ]
@@ -335,6 +362,11 @@ def _cmd_mesh(args: argparse.Namespace) -> int:
 
 
 def _cmd_init_or_run(args: argparse.Namespace) -> int:
+    if getattr(args, "target_error", None) is not None:
+        if not getattr(args, "adapt", False):
+            raise CLIError("--target-error needs --adapt")
+        if not (args.target_error > 0 and np.isfinite(args.target_error)):
+            raise CLIError(f"--target-error must be a positive number, got {args.target_error}")
     scene = load_scene(args.scene, overrides=_overrides(args))
     summary = _init_job(scene, args, {}, forward=args.command == "run")
     _emit(summary, args.json)
@@ -497,6 +529,13 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("scene", metavar="SCENE", help="scene file (TOML)")
         p.add_argument("--diagnostics", action="store_true",
                        help="Jacobian scaling diagnostics at X0 (block magnitudes, condition estimates)")
+        if name == "init":
+            p.add_argument("--adapt", action="store_true",
+                           help="solve, compute the error indicators, remesh once with sizes from them and "
+                                "re-initialize (summary.json: the adapt block with both levels)")
+            p.add_argument("--target-error", type=float, default=None, metavar="E",
+                           help="with --adapt: the relative error estimate to aim for (default: half the "
+                                "first level's estimate)")
         common(p, None)
         p.set_defaults(func=_cmd_init_or_run)
 

@@ -79,11 +79,21 @@ def _linear_solver(model: Any, init: Any) -> dict[str, Any]:
     cost = getattr(init, "cost", None)
     if callable(cost):
         out.update(cost())
+    krylov = getattr(solver, "krylov", None)  # the iterative solver: GMRES iterations per Newton step
+    if krylov is not None:
+        out["krylov"] = krylov.to_dict()
     return out
 
 
-def model_summary(model: Any, init: Any, *, timings: Mapping[str, float], run: Any = None) -> dict[str, Any]:
-    """The summary.json content of an initialization (and optional forward run), DESIGN §7."""
+def model_summary(model: Any, init: Any, *, timings: Mapping[str, float], run: Any = None,
+                  indicators: Mapping[str, np.ndarray] | None = None,
+                  adapt: Mapping[str, Any] | None = None) -> dict[str, Any]:
+    """The summary.json content of an initialization (and optional forward run), DESIGN §7.
+
+    ``indicators``: the per-cell error indicators of X0 (:func:`refstate_dfm.indicators.error_indicators`),
+    summarized as the ``error_indicators`` block (per quantity: estimate = root sum of squares,
+    max, argmax, cells); ``adapt``: the ``adapt`` block (:meth:`refstate_dfm.indicators.AdaptResult.summary`).
+    """
     from .. import __version__
 
     f = model.fields(init.reference)
@@ -118,6 +128,12 @@ def model_summary(model: Any, init: Any, *, timings: Mapping[str, float], run: A
                    "pressure_max": float(f["pressure"].max()) if "pressure" in f else None},
         "files": [],
     }
+    if indicators is not None:
+        from ..indicators import indicator_summary
+
+        out["error_indicators"] = indicator_summary(indicators)
+    if adapt is not None:
+        out["adapt"] = dict(adapt)
     if "temperature" in f:  # the thermal effect
         out["temperature"] = {"matrix": _stats(f["temperature"]),
                               "fracture": _stats(f.get("fracture_temperature", []))}

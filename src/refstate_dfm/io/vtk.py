@@ -9,7 +9,7 @@ from typing import Any
 import meshio
 import numpy as np
 
-__all__ = ["write_mdgrid"]
+__all__ = ["write_mdgrid", "append_cell_data"]
 
 
 def _points3(nodes: np.ndarray) -> np.ndarray:
@@ -52,3 +52,16 @@ def write_mdgrid(mdg: Any, out_dir: str | os.PathLike[str],
         paths.append(out / "fractures.vtu")
         meshio.write(paths[1], lines, file_format="vtu")
     return paths
+
+
+def append_cell_data(path: str | os.PathLike[str], data: Mapping[str, Any]) -> Path:
+    """Add cell fields ``data`` (one value per cell, or 2-vectors) to the single-block VTU file
+    ``path`` written by :func:`write_mdgrid`, and rewrite it. Raises ValueError naming the
+    field whose length does not match the file's cells."""
+    path = Path(path)
+    mesh = meshio.read(path)
+    n = sum(len(block.data) for block in mesh.cells)
+    extra = _cell_arrays(data, n, path.name)
+    mesh.cell_data.update(extra)
+    meshio.write(path, mesh, file_format="vtu")
+    return path
