@@ -180,6 +180,74 @@ SQUARE = np.array([[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]])
 TWO = np.array([[0, 1, 2], [0, 2, 3]])
 
 
+def _fracture_edge_lengths_and_mid(mesh: TriMesh):
+    a, b = mesh.points[mesh.fracture_edges[:, 0]], mesh.points[mesh.fracture_edges[:, 1]]
+    return np.hypot(*(b - a).T), 0.5 * (a + b)
+
+
+def test_tip_refinement_grades_the_fracture_elements_towards_the_tips():
+    seg = [[0.2, 0.5, 0.8, 0.5]]
+    net, plain, _ = mesh_of(seg, h=0.04)
+    _, fine, _ = mesh_of(seg, h=0.04, tip_refinement=0.25)
+    lp, _ = _fracture_edge_lengths_and_mid(plain)
+    lf, mid = _fracture_edge_lengths_and_mid(fine)
+    r = np.minimum(np.abs(mid[:, 0] - 0.2), np.abs(mid[:, 0] - 0.8))
+    # size at the tips ~ 0.25 h (the first element is at most half of h), graded back to h
+    assert lf[np.argmin(r)] <= 0.5 * 0.04 and lp.min() > 0.6 * 0.04
+    assert np.all(lf[r > 0.2] > 0.6 * 0.04)  # beyond (1 - 0.25) h / 0.25 = 0.12: unrefined
+    assert 1.2 * plain.num_fracture_edges < fine.num_fracture_edges < 3 * plain.num_fracture_edges
+    with pytest.raises(MeshError, match="tip_refinement"):
+        mesh_of(seg, tip_refinement=0.0)
+
+
+def test_intersection_refinement_refines_only_at_intersections():
+    seg = [[0.2, 0.5, 0.8, 0.5], [0.5, 0.2, 0.5, 0.8]]
+    net, fine, _ = mesh_of(seg, h=0.04, intersection_refinement=0.2)
+    lf, mid = _fracture_edge_lengths_and_mid(fine)
+    d = np.hypot(mid[:, 0] - 0.5, mid[:, 1] - 0.5)
+    assert lf[d < 0.02].max() <= 0.5 * 0.04
+    tips = np.hypot(*(mid[:, None, :] - np.array([[0.2, 0.5], [0.8, 0.5], [0.5, 0.2], [0.5, 0.8]])[None]).T).min(0)
+    assert lf[tips < 0.05].min() > 0.6 * 0.04
+
+
+def test_size_at_is_combined_by_min_and_deterministic():
+    calls = []
+
+    def size_at(p):
+        calls.append(p.shape)
+        return np.where(p[:, 0] < 0.5, 0.02, 1.0)
+
+    _, base, _ = mesh_of([], h=0.1, far=0.1)
+    _, m1, _ = mesh_of([], h=0.1, far=0.1, size_at=size_at)
+    _, m2, _ = mesh_of([], h=0.1, far=0.1, size_at=size_at)
+    assert calls and all(c == (1, 2) for c in calls)
+    assert np.array_equal(m1.points, m2.points) and np.array_equal(m1.triangles, m2.triangles)
+    c = m1.points[m1.triangles].mean(1)
+    area = m1.triangle_areas()
+    # left half at h = 0.02 (area ~ 0.43 h^2), right half still at h_far = 0.1 (min with 1.0)
+    assert np.median(area[c[:, 0] < 0.4]) < 0.43 * 0.03**2
+    assert np.median(area[c[:, 0] > 0.6]) > 0.43 * 0.07**2
+    assert m1.num_triangles > 5 * base.num_triangles
+    with pytest.raises(MeshError, match="size_at"):
+        mesh_of([], h=0.1, far=0.1, size_at=lambda p: -np.ones(p.shape[0]))
+
+
+def test_build_grid_passes_size_at_and_the_scene_refinement():
+    from refstate_dfm.meshing import build_grid
+    from refstate_dfm.scene import scene_from_dict
+
+    sc = scene_from_dict({"domain": {"box": [0.0, 0.0, 10.0, 10.0]},
+                          "fractures": {"segments": [[2.0, 5.0, 8.0, 5.0]]},
+                          "mesh": {"h_fracture": 0.5, "h_far": 2.0}})
+    plain, _ = build_grid(sc)
+    fine, _ = build_grid(sc, size_at=lambda p: np.where(p[:, 1] > 8.0, 0.3, 10.0))
+    tips, _ = build_grid(sc.replace(**{"mesh.tip_refinement": 0.1}))
+    c = fine.matrix.cell_centers[:, 1]
+    assert np.sum(c > 8.5) > 4 * np.sum(plain.matrix.cell_centers[:, 1] > 8.5)
+    assert tips.fracture.num_cells > plain.fracture.num_cells
+    assert tips.fracture.cell_volumes.min() < 0.3 * plain.fracture.cell_volumes.min()
+
+
 def test_verify_accepts_good_mesh():
     stats = verify_mesh(TriMesh(SQUARE, TWO, [[0, 2]], [0]))
     assert stats["num_fracture_edges"] == 1 and stats["min_angle_deg"] == pytest.approx(45.0)

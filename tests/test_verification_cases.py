@@ -15,7 +15,8 @@ from refstate_dfm.studies.verification_cases import CASES, STAGES, observed_orde
 
 # Formal order of each case's error at the default options: Mandel's O(h) + O(dt) with dt ∝ h
 # (implicit Euler); the Sneddon opening is a displacement jump, at best second order for MPSA.
-FORMAL_ORDER = {"mandel": 1.0, "sneddon": 2.0, "inclined_crack": 2.0}
+FORMAL_ORDER = {"mandel": 1.0, "sneddon": 2.0, "inclined_crack": 2.0,
+                "compression_crack": 1.0}  # P0 slip next to the square-root tip singularity
 # Above the formal order only by pre-asymptotic luck: more than 0.5 above it means an error that
 # does not measure the discretization (e.g. compared against the wrong field).
 ABOVE_FORMAL = 0.5

@@ -80,12 +80,17 @@ def scene_segment_columns(scene: Scene) -> dict[str, np.ndarray]:
 
 
 def build_grid(scene: Scene, *, quiet: bool = True,
-               on_stage: Callable[[str], None] | None = None) -> tuple[Any, MeshReport]:
+               on_stage: Callable[[str], None] | None = None,
+               size_at: Callable[[np.ndarray], np.ndarray] | None = None) -> tuple[Any, MeshReport]:
     """Clean the scene's network, mesh it with gmsh and build the split grid.
 
     Returns ``(mdg, report)``. ``quiet`` silences gmsh; ``on_stage(name)`` is called before each
-    stage (``"clean"``, ``"mesh"``, ``"grid"``) for progress displays. Raises the errors of the
-    stages (``NetworkError``, ``MeshError``, ``GridError``), each naming what is wrong.
+    stage (``"clean"``, ``"mesh"``, ``"grid"``) for progress displays. The mesh sizes are the
+    scene's ``[mesh]`` table (``h_fracture``, ``h_far``, ``tip_refinement``,
+    ``intersection_refinement``); ``size_at(points (n, 2)) -> sizes (n,)`` (m) is an extra size
+    field combined with them by min (:func:`refstate_dfm.geometry.mesher.mesh_network`). Raises
+    the errors of the stages (``NetworkError``, ``MeshError``, ``GridError``), each naming what
+    is wrong.
     """
     from .geometry.cleanup import clean_network
     from .geometry.mesher import mesh_network
@@ -106,7 +111,11 @@ def build_grid(scene: Scene, *, quiet: bool = True,
     timings["clean"] = time.perf_counter() - t0
 
     t0 = stage("mesh")
-    trimesh = mesh_network(network, box, scene.mesh.h_fracture, scene.mesh.h_far, quiet=quiet)
+    msh = scene.mesh
+    trimesh = mesh_network(network, box, msh.h_fracture, msh.h_far, quiet=quiet,
+                           tip_refinement=_refinement(getattr(msh, "tip_refinement", None)),
+                           intersection_refinement=_refinement(getattr(msh, "intersection_refinement", None)),
+                           size_at=size_at)
     timings["mesh"] = time.perf_counter() - t0
 
     t0 = stage("grid")
@@ -121,3 +130,8 @@ def build_grid(scene: Scene, *, quiet: bool = True,
     report = MeshReport(cleaning=cleaning, timings=timings, grid=mdg.summary(),
                         network=network, source=source)
     return mdg, report
+
+
+def _refinement(value: float | None) -> float | None:
+    """A ``[mesh]`` refinement ratio; 1 (or None) is no refinement."""
+    return None if value is None or float(value) >= 1.0 else float(value)

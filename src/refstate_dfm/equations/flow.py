@@ -605,11 +605,17 @@ class Flow(Effect):
         return limit
 
     def injection(self, model, params, injection: dict):
-        """Parameters with a point source (kg/s) in the nearest fracture cell (or matrix cell)."""
+        """Parameters with a point source (kg/s) in the nearest fracture cell (or matrix cell).
+
+        With ``length`` > 0 (m) and a ``point``, the rate is distributed over the fracture cells
+        of the nearest cell's polyline within +-length/2 along it from the point's projection,
+        proportionally to their overlap (renormalized where the interval passes a polyline end),
+        so the source is the same on every mesh; the target is the nearest cell."""
         rate = float(injection.get("rate", 1e-3))
         fr, g = model.mdg.fracture, model.mdg.matrix
         cell = injection.get("fracture_cell")
         point = injection.get("point")
+        length = float(injection.get("length") or 0.0)
         if model.has_fractures and (cell is not None or point is not None):
             if cell is None:
                 cell = int(np.argmin(np.linalg.norm(fr.cell_centers - np.asarray(point), axis=1)))
@@ -617,7 +623,10 @@ class Flow(Effect):
                 raise InputError(f"simulation.injection.fracture_cell = {cell} is not a fracture cell "
                                  f"(0..{fr.num_cells - 1})")
             src = np.zeros(fr.num_cells)
-            src[int(cell)] = rate
+            if length > 0.0 and point is not None:
+                src = rate * injection_weights(fr, int(cell), np.asarray(point, dtype=float), length)
+            else:
+                src[int(cell)] = rate
             return replace(params, fracture_source=src), ("fracture", int(cell))
         where = np.asarray(point if point is not None else g.cell_centers[0])
         c = int(np.argmin(np.linalg.norm(g.cell_centers - where, axis=1)))
@@ -633,6 +642,33 @@ class Flow(Effect):
         q = matrix_darcy_flux(model.operators["flow"], model.fluid, ev.X["p"], vm,
                               bc_values=model.flow_bc.values, temperature=temp)
         return q.val if isinstance(q, AdArray) else q
+
+
+def injection_weights(fr, cell: int, point: np.ndarray, length: float) -> np.ndarray:
+    """Weights (summing to 1) of the fracture cells overlapping the interval of ``length`` (m)
+    centred at the projection of ``point`` on fracture cell ``cell``, measured along its
+    polyline (arclength over the polyline's cells in storage order, which chain along it)."""
+    cells = np.flatnonzero(fr.polyline == fr.polyline[cell])
+    ends = fr.cell_nodes[cells]
+    if cells.size > 1 and np.any(ends[1:, 0] != ends[:-1, 1]):
+        # not one chain (should not happen for a grid built by build_mdgrid): along the tangent
+        s_mid = (fr.cell_centers[cells] - fr.cell_centers[cell]) @ fr.tangents[cell]
+        start, stop = s_mid - 0.5 * fr.cell_volumes[cells], s_mid + 0.5 * fr.cell_volumes[cells]
+        s0 = float((point - fr.cell_centers[cell]) @ fr.tangents[cell])
+    else:
+        stop = np.cumsum(fr.cell_volumes[cells])
+        start = stop - fr.cell_volumes[cells]
+        k = int(np.flatnonzero(cells == cell)[0])
+        a = fr.nodes[fr.cell_nodes[cell, 0]]
+        s0 = start[k] + float(np.clip((point - a) @ fr.tangents[cell], 0.0, fr.cell_volumes[cell]))
+    overlap = np.minimum(stop, s0 + 0.5 * length) - np.maximum(start, s0 - 0.5 * length)
+    overlap = np.where(overlap > 1e-12 * length, overlap, 0.0)  # no round-off slivers
+    w = np.zeros(fr.num_cells)
+    if overlap.sum() <= 0.0:
+        w[cell] = 1.0
+        return w
+    w[cells] = overlap / overlap.sum()
+    return w
 
 
 def _val(x):

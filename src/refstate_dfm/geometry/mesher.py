@@ -9,6 +9,18 @@ h_fracture`` up to ``DistMin = h_fracture``, then growing linearly with distance
 ``size_gradient`` (default 0.25) to ``SizeMax = h_far``, reached at ``DistMax = h_fracture +
 (h_far - h_fracture) / size_gradient``, i.e. 117 m for 1 m / 30 m), combined by a Min field;
 ``Mesh.MeshSizeMax = h_far``; sizes from points, boundaries and curvature are switched off.
+Graded refinement (optional), a radical grading towards the points where the solution is
+singular: ``tip_refinement = r`` sets the size at distance ``d`` from a fracture tip (a network
+point of degree 1 inside the box) to ``h_fracture * max(r, sqrt(d / R))`` for ``d < R``, where
+``R`` = :data:`GRADING_RADIUS` (0.25) times the shortest network edge at that point (half the
+half-length of a straight crack); ``intersection_refinement`` does the same at intersections
+(network points of degree >= 3). The grading region is fixed in physical size (it does not
+shrink with ``h_fracture``), so the size next to the point falls like ``h_fracture^2 / R`` down
+to ``r * h_fracture``. gmsh fields (Threshold tangents of the sqrt, :func:`_grading_fields`),
+combined with the others by the Min field. ``size_at(points) -> sizes`` is a user size field
+(vectorized over an ``(n, 2)`` array, sizes in m), evaluated through
+``gmsh.model.mesh.setSizeCallback`` (deterministic: a pure function of the point), combined by
+min and clipped to ``[1e-6 * h_fracture, h_far]``.
 The mesh is read back from the API and checked by :func:`verify_mesh` before it is returned.
 
 Node numbering: nodes ``0 .. network.num_points - 1`` are the network points (same order, same
@@ -20,7 +32,7 @@ from __future__ import annotations
 import math
 import os
 import sys
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
 from typing import Any
@@ -31,7 +43,8 @@ from ..errors import InputError
 from .cleanup import Network
 from .network import box_array
 
-__all__ = ["TriMesh", "MeshError", "mesh_network", "verify_mesh", "ALGORITHMS"]
+__all__ = ["TriMesh", "MeshError", "mesh_network", "verify_mesh", "ALGORITHMS", "network_tips",
+           "network_intersections"]
 
 #: gmsh ``Mesh.Algorithm`` codes for triangle meshing.
 ALGORITHMS: dict[str, int] = {
@@ -41,6 +54,10 @@ ALGORITHMS: dict[str, int] = {
     "frontal-delaunay": 6,
     "bamg": 7,
 }
+
+#: the radius of the graded refinement around a tip or intersection, as a fraction of the
+#: shortest network edge at that point
+GRADING_RADIUS = 0.25
 
 _ZERO_AREA = 1e-12  # a triangle is degenerate when 2*area < this * (longest edge)^2
 
@@ -293,9 +310,89 @@ def _boundary_chain(points: np.ndarray, box: np.ndarray) -> tuple[np.ndarray, np
     return coords[order], ids[order]
 
 
+def network_tips(network: Network, box: object) -> np.ndarray:
+    """Indices of the fracture tips: network points of degree 1 not on the box boundary."""
+    bx = box_array(box)
+    P, E = network.points, network.edges
+    deg = np.bincount(E.ravel(), minlength=P.shape[0]) if E.size else np.zeros(P.shape[0], dtype=int)
+    on = (np.isclose(P[:, 0], bx[0]) | np.isclose(P[:, 0], bx[2]) | np.isclose(P[:, 1], bx[1])
+          | np.isclose(P[:, 1], bx[3]))
+    return np.flatnonzero((deg == 1) & ~on)
+
+
+def network_intersections(network: Network) -> np.ndarray:
+    """Indices of the fracture intersections: network points of degree >= 3."""
+    E = network.edges
+    deg = np.bincount(E.ravel(), minlength=network.points.shape[0]) if E.size else np.zeros(0, dtype=int)
+    return np.flatnonzero(deg >= 3)
+
+
+def _grading(network: Network, idx: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(point indices, R)`` of the radical grading around the network points ``idx``: R =
+    :data:`GRADING_RADIUS` x the shortest network edge at the point."""
+    P, E = network.points, network.edges
+    elen = np.hypot(*(P[E[:, 1]] - P[E[:, 0]]).T)
+    shortest = np.full(P.shape[0], np.inf)
+    np.minimum.at(shortest, E[:, 0], elen)
+    np.minimum.at(shortest, E[:, 1], elen)
+    return idx, GRADING_RADIUS * shortest[idx]
+
+
+def _grading_fields(gmsh: Any, idx: np.ndarray, radius: np.ndarray, ratio: float, h: float) -> list[int]:
+    """gmsh fields of the radical grading ``h * max(ratio, sqrt(d / R))`` (d < R) around the
+    network points ``idx`` (gmsh point tags ``idx + 1``), one group per factor-2 class of R (the
+    class's smallest R): a MathEval of the point Distance field, cut off beyond R by the Max
+    with a Threshold that has no size there."""
+    field = gmsh.model.mesh.field
+    out = []
+    cls = np.floor(np.log2(radius)).astype(int)
+    for c in np.unique(cls):
+        R = float(radius[cls == c].min())
+        dist = field.add("Distance")
+        field.setNumbers(dist, "PointsList", [int(t) + 1 for t in idx[cls == c]])
+        graded = field.add("MathEval")
+        field.setString(graded, "F", f"{h!r} * Max({ratio!r}, Sqrt(F{dist} / {R!r}))")
+        cut = field.add("Threshold")  # tiny for d <= R, gmsh's "no size" beyond
+        field.setNumber(cut, "InField", dist)
+        field.setNumber(cut, "DistMin", R)
+        field.setNumber(cut, "SizeMin", 1e-300)
+        field.setNumber(cut, "DistMax", R * (1.0 + 1e-9))
+        field.setNumber(cut, "SizeMax", 1e-300)
+        field.setNumber(cut, "StopAtDistMax", 1)
+        mx = field.add("Max")
+        field.setNumbers(mx, "FieldsList", [graded, cut])
+        out.append(mx)
+    return out
+
+
+def _size_callback(size_at: Callable[[np.ndarray], np.ndarray], lo: float, hi: float):
+    """gmsh size callback: min(gmsh's size, size_at(x, y)), clipped to [lo, hi]. Errors of
+    ``size_at`` are kept in ``callback.errors`` (none may cross gmsh's C callback)."""
+    errors: list[str] = []
+
+    def callback(dim, tag, x, y, z, lc):
+        size = float(lc)
+        try:
+            val = float(np.asarray(size_at(np.array([[x, y]], dtype=float)), dtype=float).reshape(-1)[0])
+        except Exception as err:
+            val, msg = float("nan"), f"size_at failed at ({x}, {y}): {err!r}"
+        else:
+            msg = f"size_at returned {val} at ({x}, {y}); sizes must be positive and finite"
+        if not (math.isfinite(val) and val > 0.0):
+            if not errors:
+                errors.append(msg)
+        else:
+            size = min(size, val)
+        return min(max(size, lo), hi)
+
+    callback.errors = errors  # type: ignore[attr-defined]
+    return callback
+
+
 def _fracture_size_fields(gmsh: Any, curves: np.ndarray, lengths: np.ndarray, h_fracture: float,
-                          h_far: float, dist_max: float) -> None:
-    """Distance + Threshold per length class of curves, combined by Min; background field."""
+                          h_far: float, dist_max: float, extra: Sequence[int] = ()) -> None:
+    """Distance + Threshold per length class of curves and the fields ``extra``, combined by
+    Min; background field."""
     field = gmsh.model.mesh.field
     sampling = np.maximum(np.ceil(2.0 * lengths / h_fracture), 2.0) + 1
     cls = np.ceil(np.log2(sampling)).astype(int)
@@ -311,6 +408,7 @@ def _fracture_size_fields(gmsh: Any, curves: np.ndarray, lengths: np.ndarray, h_
         field.setNumber(thr, "DistMin", h_fracture)
         field.setNumber(thr, "DistMax", max(dist_max, 1.5 * h_fracture))
         thresholds.append(thr)
+    thresholds += list(extra)
     if len(thresholds) == 1:
         field.setAsBackgroundMesh(thresholds[0])
     else:
@@ -328,11 +426,18 @@ def mesh_network(
     quiet: bool = True,
     algorithm: str | int = "frontal-delaunay",
     size_gradient: float = 0.25,
+    tip_refinement: float | None = None,
+    intersection_refinement: float | None = None,
+    size_at: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> TriMesh:
     """Mesh ``box`` with the cleaned ``network`` embedded; return a verified :class:`TriMesh`.
 
     ``h_fracture`` is the size along and near fractures (up to a distance ``h_fracture``),
     ``h_far`` far from them; in between the size grows by ``size_gradient`` per unit distance.
+    ``tip_refinement`` / ``intersection_refinement`` (ratios in (0, 1], None or 1: off): the
+    radical grading towards fracture tips / intersections of the module docstring, size
+    ``h_fracture * max(r, sqrt(d / R))``. ``size_at(points (n, 2)) -> (n,)`` is an extra
+    size field in m (combined by min; must be a deterministic function of the point).
     ``algorithm`` is a name in :data:`ALGORITHMS` or a gmsh ``Mesh.Algorithm`` code. ``quiet``
     keeps gmsh silent.
     Raises :class:`MeshError` if the input is invalid, gmsh fails or the mesh does not verify.
@@ -345,6 +450,11 @@ def mesh_network(
         raise MeshError(f"h_far ({h_far}) must not be smaller than h_fracture ({h_fracture})")
     if not (size_gradient > 0 and math.isfinite(size_gradient)):
         raise MeshError(f"size_gradient must be positive, got {size_gradient}")
+    for name, val in (("tip_refinement", tip_refinement), ("intersection_refinement", intersection_refinement)):
+        if val is not None and not (0.0 < float(val) <= 1.0):
+            raise MeshError(f"{name} must be in (0, 1] (a fraction of h_fracture), got {val}")
+    if size_at is not None and not callable(size_at):
+        raise MeshError(f"size_at must be a callable points (n, 2) -> sizes (n,), got {type(size_at).__name__}")
     if isinstance(algorithm, str):
         if algorithm.lower() not in ALGORITHMS:
             raise MeshError(f"unknown algorithm {algorithm!r}; choose from {sorted(ALGORITHMS)}")
@@ -406,9 +516,23 @@ def mesh_network(
             opt("Mesh.RecombineAll", 0)
             if nedge:
                 d = P[E[:, 1]] - P[E[:, 0]]
+                extra = []
+                for ratio, idx in ((tip_refinement, network_tips(network, bx)),
+                                   (intersection_refinement, network_intersections(network))):
+                    if ratio is not None and float(ratio) < 1.0 and idx.size:
+                        extra += _grading_fields(gmsh, *_grading(network, idx), float(ratio), h_fracture)
                 _fracture_size_fields(gmsh, np.arange(1, nedge + 1), np.hypot(d[:, 0], d[:, 1]),
-                                      h_fracture, h_far, h_fracture + (h_far - h_fracture) / size_gradient)
+                                      h_fracture, h_far, h_fracture + (h_far - h_fracture) / size_gradient,
+                                      extra)
+            callback = None
+            if size_at is not None:
+                callback = _size_callback(size_at, 1e-6 * h_fracture, h_far)
+                gmsh.model.mesh.setSizeCallback(callback)
             gmsh.model.mesh.generate(2)
+            if callback is not None:
+                gmsh.model.mesh.removeSizeCallback()
+                if callback.errors:
+                    raise MeshError(callback.errors[0])
             ntags, ncoord, _ = gmsh.model.mesh.getNodes()
             ncoord = np.asarray(ncoord).reshape(-1, 3)[:, :2]
             ttypes, _, tnodes = gmsh.model.mesh.getElements(2, surf)

@@ -68,6 +68,15 @@ COUNTS = ("open", "stick", "slip")
 TIME_PARTS = ("mesh", "discretize", "assemble", "solve", "other")
 #: distance thresholds of the near / far regions, as fractions of L = max(width, height)
 NEAR, FAR = 0.01, 0.1
+#: fracture quantities split by region (:func:`fracture_region_errors`): within
+#: ``SINGULAR_RADIUS`` x the run's h_fracture of a fracture tip or intersection ("singular")
+#: and elsewhere ("regular")
+REGION_QUANTITIES = ("traction_n", "traction_t", "slip", "aperture", "pressure")
+REGIONS = ("singular", "regular")
+SINGULAR_RADIUS = 2.0
+#: the default forward run's source length (m): the injection is spread over +-4 m along the
+#: fracture (Flow.injection), so that it does not move with the mesh (2 cells at h_fracture 4 m)
+INJECTION_LENGTH = 8.0
 #: default one-factor sweeps (factors of the base value, or absolute values)
 LADDER = (4.0, 2.0, 1.0, 0.5, 0.25)
 H_FAR_FACTORS = (5.0 / 3.0, 10.0 / 3.0)
@@ -180,14 +189,16 @@ def scene_plan(scene: Any, name: str, *, ladder: Sequence[float] = LADDER,
 
 def default_forward(scene: Any) -> dict[str, Any]:
     """The short forward run after X0: ``[simulation]`` if the scene has an injection, else
-    1e-4 kg/s into the fracture cell nearest the domain centre for two days in 1-day steps."""
+    1e-4 kg/s into the fracture nearest the domain centre for two days in 1-day steps, spread over
+    :data:`INJECTION_LENGTH` along it (a fixed, mesh-independent source)."""
     sim = scene.simulation
     if sim is not None and sim.injection is not None and sim.injection.point is not None:
         return {"end_time": sim.end_time, "time_step": sim.time_step,
-                "point": list(sim.injection.point), "rate": sim.injection.rate}
+                "point": list(sim.injection.point), "rate": sim.injection.rate,
+                "length": float(getattr(sim.injection, "length", 0.0)) or INJECTION_LENGTH}
     x0, y0, x1, y1 = scene.domain.box
     return {"end_time": 2 * 86400.0, "time_step": 86400.0, "point": [0.5 * (x0 + x1), 0.5 * (y0 + y1)],
-            "rate": 1e-4}
+            "rate": 1e-4, "length": INJECTION_LENGTH}
 
 
 #: options of the verification cases that change only the cost (solver settings): their
@@ -287,7 +298,8 @@ def _run_scene(job: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str, np.nda
     forward_possible = model.flow and model.has_fractures
     if init.converged and forward_possible:
         run = model.run(init.reference, end_time=fwd["end_time"], time_step=fwd["time_step"],
-                        injection={"point": tuple(fwd["point"]), "rate": fwd["rate"]})
+                        injection={"point": tuple(fwd["point"]), "rate": fwd["rate"],
+                                   "length": float(fwd.get("length", 0.0))})
     f1 = model.fields(run.reference, run.final.dx) if run is not None else None
     total, cpu = time.perf_counter() - t0, time.process_time() - c0
     t = model.timings
@@ -299,7 +311,8 @@ def _run_scene(job: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str, np.nda
     sec["forward"] = t.get("run", 0.0)
     g, fr, mdg = model.mdg.matrix, model.mdg.fracture, model.mdg
     n_unknowns = int(model.dofs()["total"])
-    backend = resolve_backend({"direct": "scipy"}.get(scene.solver.linear_solver, scene.solver.linear_solver))
+    name = scene.solver.linear_solver
+    backend = name if name in ("iterative", "petsc") else resolve_backend({"direct": "scipy"}.get(name, name))
     if backend == "pardiso" and n_unknowns < model.solver.pardiso_min_size:
         backend = "scipy"
     last = init.history[-1] if init.history else None
@@ -329,9 +342,12 @@ def _run_scene(job: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str, np.nda
         arrays["u0"] = f0["displacement"]
     if fr.num_cells:
         arrays["segments"] = _segment_array(fr)
+        arrays["h_fracture"] = np.array(float(scene.mesh.h_fracture))
         if "traction" in f0:
             arrays["traction_n"] = f0["traction"][:, 1]
             arrays["traction_t"] = np.abs(f0["traction"][:, 0])
+        if "jump" in f0:
+            arrays["slip"] = np.abs(f0["jump"][:, 0])
         if f1 is not None:
             arrays["aperture"] = f1["aperture_mech"]
             if "fracture_pressure" in f1:
@@ -781,10 +797,74 @@ def fracture_error(coarse: FractureMesh, fine: FractureMesh, v_coarse: np.ndarra
     return _rel_l2(np.asarray(v_coarse, float) - avg, avg, coarse.lengths)
 
 
+def singular_points(segments: np.ndarray, box: Sequence[float]) -> np.ndarray:
+    """Fracture tips (cell ends of degree 1 off the box boundary) and intersections (degree >= 3)
+    of fracture cells given as segments, as an ``(n, 2)`` array."""
+    ends = np.concatenate([segments[:, :2], segments[:, 2:]])
+    scale = max(float(np.ptp(ends)), 1.0)
+    keys = np.round(ends / (1e-9 * scale)).astype(np.int64)
+    uniq, first, deg = np.unique(keys, axis=0, return_index=True, return_counts=True)
+    pts = ends[first]
+    x0, y0, x1, y1 = (float(v) for v in box)
+    tol = 1e-9 * scale
+    on = ((np.abs(pts[:, 0] - x0) < tol) | (np.abs(pts[:, 0] - x1) < tol)
+          | (np.abs(pts[:, 1] - y0) < tol) | (np.abs(pts[:, 1] - y1) < tol))
+    return pts[((deg == 1) & ~on) | (deg >= 3)]
+
+
+def region_masks(segments: np.ndarray, box: Sequence[float], h: float,
+                 radius: float = SINGULAR_RADIUS) -> dict[str, np.ndarray]:
+    """``{"singular": cells whose midpoint is within radius * h of a tip or intersection,
+    "regular": the others}`` for fracture cells given as segments."""
+    from scipy.spatial import cKDTree
+
+    pts = singular_points(segments, box)
+    mid = 0.5 * (segments[:, :2] + segments[:, 2:])
+    if pts.shape[0] == 0:
+        near = np.zeros(mid.shape[0], dtype=bool)
+    else:
+        near = cKDTree(pts).query(mid)[0] < radius * h
+    return {"singular": near, "regular": ~near}
+
+
+def fracture_region_errors(coarse: FractureMesh, fine: FractureMesh, v_coarse: np.ndarray, v_fine: np.ndarray,
+                           masks: Mapping[str, np.ndarray]) -> dict[str, float]:
+    """:func:`fracture_error` restricted to each region of ``masks`` (coarse cells), each
+    normalized by the norm over *all* cells, so that the squares add up to the total's square."""
+    diff, avg = fracture_pointwise(coarse, fine, v_coarse, v_fine)
+    w = coarse.lengths
+    norm = math.sqrt(float(np.sum(w * avg**2)))
+    out = {}
+    for name, m in masks.items():
+        out[name] = math.sqrt(float(np.sum(w[m] * diff[m] ** 2))) / norm if norm > 0 else math.nan
+    return out
+
+
+def fracture_pointwise(coarse: FractureMesh, fine: FractureMesh, v_coarse: np.ndarray,
+                       v_fine: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(coarse - transferred fine, transferred fine) per coarse cell, the transfer of
+    :func:`fracture_error`."""
+    owner, _ = nearest_segment(coarse.segments, fine.centers)
+    n = coarse.segments.shape[0]
+    w = fine.lengths
+    length = np.bincount(owner, weights=w, minlength=n)
+    avg = np.bincount(owner, weights=w * v_fine, minlength=n)
+    covered = length > 0
+    avg[covered] /= length[covered]
+    if not covered.all():
+        miss = np.flatnonzero(~covered)
+        host, _ = nearest_segment(fine.segments, coarse.centers[miss])
+        avg[miss] = v_fine[host]
+    return np.asarray(v_coarse, float) - avg, avg
+
+
 def scene_errors(run: Mapping[str, np.ndarray], ref: Mapping[str, np.ndarray],
                  cache: dict[str, Any] | None = None) -> dict[str, float]:
     """The :data:`ERRORS` of a run against the reference, from their stored arrays; u0 modulo
-    a rigid motion. ``cache`` keeps the reference's mesh and gradient between calls."""
+    a rigid motion. ``cache`` keeps the reference's mesh and gradient between calls. Also
+    ``slip`` and, per quantity of :data:`REGION_QUANTITIES` and region of :data:`REGIONS`,
+    ``<quantity>_<region>`` (:func:`fracture_region_errors`; within 2 h_fracture of a tip or
+    intersection vs elsewhere) and ``singular_cells`` (the fraction of cells near one)."""
     cache = {} if cache is None else cache
     out: dict[str, float] = {k: math.nan for k in ERRORS}
     box = run["box"]
@@ -808,6 +888,15 @@ def scene_errors(run: Mapping[str, np.ndarray], ref: Mapping[str, np.ndarray],
         for name in ("traction_n", "traction_t", "aperture", "pressure"):
             if name in run and name in ref:
                 out[name] = fracture_error(cf, ff, run[name], ref[name])
+        h = float(run["h_fracture"]) if "h_fracture" in run else float(np.median(cf.lengths))
+        masks = region_masks(run["segments"], box, h)
+        for name in REGION_QUANTITIES:
+            if name in run and name in ref:
+                if name == "slip":
+                    out[name] = fracture_error(cf, ff, run[name], ref[name])
+                for region, e in fracture_region_errors(cf, ff, run[name], ref[name], masks).items():
+                    out[f"{name}_{region}"] = e
+        out["singular_cells"] = float(np.mean(masks["singular"]))
     return out
 
 
@@ -859,6 +948,9 @@ def _scene_rows(plan: StudyPlan, records: list[RunRecord], cache: Path) -> list[
                 errs[rec.key] = scene_errors(dict(np.load(npz)), ref_arrays, ref_cache)
         for k in ERRORS:
             row[f"err_{k}"] = errs[rec.key][k]
+        for k, v in errs[rec.key].items():  # slip and the region split (scene_errors)
+            if k not in ERRORS:
+                row[f"err_{k}"] = v
         row["reference"] = rec.key == ref_rec.key
         row["source_hash"] = res.get("source_hash", "")
         rows.append(row)

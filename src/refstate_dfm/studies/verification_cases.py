@@ -20,6 +20,13 @@ the closed forms in :mod:`refstate_dfm.verification.analytic`):
   the crack from the closed start, the second is exact) at every ``newton_tolerance``, so the
   tolerance changes no error (bitwise equal at a/h = 20, measured).
 
+* ``compression_crack``: the crack at 20 deg to uniaxial compression with friction tan 30 deg
+  (frictional slip, Phan et al. 2003; :func:`~refstate_dfm.verification.problems.solve_compression_crack`),
+  level = a/h (2 level fracture cells without refinement), centred crack. Errors ``slip`` (tips'
+  outer 10 % excluded) and ``slip_tips`` (all cells). Option ``tip_refinement``: the mesher's
+  radical tip grading ratio (1.0: none, the ``[mesh]`` default; 0.05 measured in
+  docs/verification.md).
+
 ``linear_solver`` everywhere: the direct backend of :mod:`refstate_dfm.solvers.linear`
 (``"scipy"`` SuperLU, ``"pardiso"`` MKL; for the cracks also ``"auto"``, pardiso from 10^4
 unknowns); the default is what the verification test uses. Levels stop at a/h = 40: the test's
@@ -44,7 +51,7 @@ from typing import Any
 from ..solvers.linear import pardiso_available
 from ..solvers.newton import NewtonOptions
 from ..verification.analytic import mandel_constants
-from ..verification.problems import OFFSETS, STAGES, crack_level, mandel
+from ..verification.problems import OFFSETS, STAGES, compression_level, crack_level, mandel
 
 MANDEL_HEIGHT = 10.0  # b (m)
 MANDEL_DT = {"h": lambda h: 12.5 * h, "h2": lambda h: 6.25 * h**2, "fixed": lambda h: 25.0}
@@ -83,6 +90,11 @@ CASES: dict[str, CaseSpec] = {
         "inclined_crack", "Sneddon's crack inclined at 30 degrees (VERIFICATION 3a, frame invariance); "
         "level = a/h", (5, 10, 20, 40),
         dict(_CRACK_OPTIONS), ("opening",), {"opening": 1.5}),
+    "compression_crack": CaseSpec(
+        "compression_crack", "Inclined crack under compression (20 degrees, friction tan 30 degrees, slip); "
+        "level = a/h", (10, 20, 40, 80, 160),
+        {"tip_refinement": (1.0, 0.05), "linear_solver": ("auto", "scipy", "pardiso")},
+        ("slip", "slip_tips"), {"slip": 0.6, "slip_tips": 0.6}),
 }
 _ANGLE = {"sneddon": 0.0, "inclined_crack": 30.0}
 
@@ -127,6 +139,13 @@ def run_case(name: str, level: int, **options: Any) -> dict:
         r = mandel(h, MANDEL_DT[opts["dt"]](h), flow=opts["discretization"], backend=opts["linear_solver"])
         cells, unknowns, iterations = r["grid"].num_cells, r["unknowns"], 0
         errors = {"p": r["p_error"], "u": r["u_error"]}
+    elif name == "compression_crack":
+        h = 1.0 / level  # a = 1
+        r = compression_level(level, OFFSETS[:1], tip_refinement=opts["tip_refinement"],
+                              newton=NewtonOptions(linear_solver=opts["linear_solver"]))
+        first = r["runs"][0]
+        cells, unknowns, iterations = first["cells"], first["unknowns"], [int(first["iterations"])]
+        errors = {"slip": r["error"], "slip_tips": r["error_tips"]}
     else:
         h = 1.0 / level  # a = 1
         tol = opts["newton_tolerance"]

@@ -2,6 +2,8 @@
 
 * VERIFICATION 3a, Sneddon's pressurized crack (plane strain): :func:`sneddon_opening`,
   :func:`sneddon_displacement`, with the paper's rock (:data:`SNEDDON`).
+* The inclined crack under compression (frictional slip; Phan et al. 2003):
+  :func:`compression_slip`, :func:`compression_displacement`, :data:`COMPRESSION`.
 * VERIFICATION 1c, Mandel's problem: :func:`mandel_constants`, :func:`mandel_exact`, with the
   parameters :data:`MANDEL` (Cheng & Detournay 1988).
 """
@@ -51,6 +53,70 @@ def sneddon_displacement(x: np.ndarray, y: np.ndarray, angle: float) -> np.ndarr
     ux = ((kappa - 1.0) / 2.0 * zb.real - yl * zw.imag) / (2.0 * MU) - uniform * xl
     uy = ((kappa + 1.0) / 2.0 * zb.imag - yl * zw.real) / (2.0 * MU) - uniform * yl
     return np.column_stack([c * ux - s * uy, s * ux + c * uy])
+
+
+# ------------------------------------------------------------------ inclined crack under compression
+#: a straight closed crack of half-length A at ``angle_deg`` to the compression axis (the y axis),
+#: Coulomb friction ``friction`` = tan 30 deg, far-field uniaxial compression ``sigma`` (Pa, > 0
+#: compressive) along y and ``lateral`` x sigma along x. Phan, Napier, Gray & Kaplan (2003),
+#: Int. J. Numer. Meth. Eng. 57:835-851; the contact benchmark of Berge et al. (2020).
+COMPRESSION = MappingProxyType(dict(angle_deg=20.0, friction=float(np.tan(np.deg2rad(30.0))),
+                                    sigma=1.0e6, lateral=0.0))
+
+
+def compression_frame() -> tuple[np.ndarray, np.ndarray, float, float]:
+    """``(t, n, sigma_n, tau)`` of :data:`COMPRESSION`: the crack tangent and normal (global
+    frame), the resolved normal stress (tension positive, < 0 here) and shear stress t.sigma.n."""
+    psi = np.deg2rad(90.0 - COMPRESSION["angle_deg"])  # the crack's angle to the x axis
+    t = np.array([np.cos(psi), np.sin(psi)])
+    n = np.array([-t[1], t[0]])
+    S = COMPRESSION["sigma"]
+    sig = np.diag([-COMPRESSION["lateral"] * S, -S])
+    return t, n, float(n @ sig @ n), float(t @ sig @ n)
+
+
+def compression_drop() -> float:
+    """The shear stress drop Delta tau = |tau| - mu |sigma_n| (> 0: the crack slips)."""
+    _, _, sn, tau = compression_frame()
+    return abs(tau) - COMPRESSION["friction"] * abs(sn)
+
+
+def compression_slip(s: np.ndarray) -> np.ndarray:
+    """The slip magnitude along the crack, delta(s) = 4 (1 - nu^2) / E (tau - mu sigma_n)
+    sqrt(a^2 - s^2) (plane strain; |tau| and |sigma_n| the resolved stresses); zero beyond the
+    tips. The crack stays closed: a shear dislocation on a straight crack changes no normal
+    traction on its plane, so sigma_n is uniform and the problem is Sneddon's with the pressure
+    replaced by the shear stress drop (mode II)."""
+    return 4.0 * (1.0 - NU**2) * compression_drop() / E * np.sqrt(np.maximum(A**2 - s**2, 0.0))
+
+
+def compression_displacement(x: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Exact plane-strain displacement (N, 2) of the slipping crack (centred at the origin) in
+    an infinite medium: the uniform far field (strain (sigma - nu tr(sigma) I) / (2 mu), no
+    rotation) plus the mode II Westergaard perturbation in the crack frame (x', y'), with
+    Z = s Dtau (z / sqrt(z^2 - a^2) - 1), its antiderivative Zb = s Dtau (sqrt(z^2 - a^2) - z),
+    s = sign(tau), kappa = 3 - 4 nu:
+
+        2 mu u_x' = (kappa + 1)/2 Im Zb + y' Re Z,   2 mu u_y' = -(kappa - 1)/2 Re Zb - y' Im Z.
+
+    The perturbation decays like 1/|z| and puts the shear traction -s Dtau on the crack, so the
+    total shear traction there is s mu |sigma_n| (sliding); on the crack, u_x'(+) - u_x'(-) =
+    s delta(x')."""
+    t, n, _, tau = compression_frame()
+    S, k = COMPRESSION["sigma"], COMPRESSION["lateral"]
+    sxx, syy = -k * S, -S
+    tr = sxx + syy
+    ux0 = (sxx - NU * tr) / (2.0 * MU) * x
+    uy0 = (syy - NU * tr) / (2.0 * MU) * y
+    xl, yl = x * t[0] + y * t[1], x * n[0] + y * n[1]
+    z = xl + 1j * yl
+    root = np.sqrt(z - A) * np.sqrt(z + A)
+    d = np.sign(tau) * compression_drop()
+    zw, zb = d * (z / root - 1.0), d * (root - z)
+    kappa = 3.0 - 4.0 * NU
+    uxl = ((kappa + 1.0) / 2.0 * zb.imag + yl * zw.real) / (2.0 * MU)
+    uyl = (-(kappa - 1.0) / 2.0 * zb.real - yl * zw.imag) / (2.0 * MU)
+    return np.column_stack([ux0 + uxl * t[0] + uyl * n[0], uy0 + uxl * t[1] + uyl * n[1]])
 
 
 # ------------------------------------------------------------------ 1c Mandel

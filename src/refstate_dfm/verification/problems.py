@@ -4,7 +4,23 @@ wall time of each stage (``time.perf_counter``): ``mesh``, ``discretize``, ``ass
 
 * VERIFICATION 3a, Sneddon's crack: :func:`solve_crack` (one mesh), :func:`crack_level` (the
   five crack positions of one level and their geometric-mean error).
+* The inclined crack under compression (frictional slip, Phan et al. 2003):
+  :func:`solve_compression_crack`, :func:`compression_level`.
 * VERIFICATION 1c, Mandel's problem: :func:`mandel`.
+
+Compression crack setup: the crack of half-length a at 20 deg to the compression axis (y) in the
+box [-10a, 10a]^2 under uniaxial compression 1 MPa, friction tan 30 deg, no fluid pressure; the
+exact infinite-medium displacement (:func:`~refstate_dfm.verification.analytic.compression_displacement`)
+on the box (Dirichlet), solved in one semi-smooth Newton solve from the closed, stress-free
+start (proportional loading: the slip of one step is the slip of the loading path). Mesh: gmsh
+with h = a / refinement along the crack, ``h_far`` = 20 h, a size gradient 2.5 h/a (as Sneddon's:
+every mesh size halves from one level to the next; the library's fixed gradient 0.25 leaves the
+cells at distance d >~ 4h from the crack at ~0.25 d on every level, and the error of that
+unrefined far mesh held the observed order at 0.85) and the mesher's ``tip_refinement`` (None:
+the library default of ``[mesh]``). Errors:
+relative L2 norms (cell-length weighted) of the slip magnitude over the fracture cells farther
+than 0.1a from the tips (``error``) and over all cells (``error_tips``), exact slip at the cell
+centres.
 
 Sneddon setup (as in ``tests/test_sneddon.py``, which asserts its rates). A crack of half-length
 a in the box [-10a, 10a]^2, fluid pressure p0 as ``p_f``, no matrix pressure, contact on
@@ -45,7 +61,21 @@ from ..grids.grid import Grid
 from ..grids.mdgrid import FRACTURE_WALL, build_mdgrid
 from ..grids.structured import rectangle_triangles
 from ..solvers.newton import NewtonOptions
-from .analytic import LAM, MANDEL, MU, P0, A, E, mandel_exact, sneddon_displacement, sneddon_opening
+from .analytic import (
+    COMPRESSION,
+    LAM,
+    MANDEL,
+    MU,
+    P0,
+    A,
+    E,
+    compression_displacement,
+    compression_frame,
+    compression_slip,
+    mandel_exact,
+    sneddon_displacement,
+    sneddon_opening,
+)
 
 STAGES = ("mesh", "discretize", "assemble", "solve", "other")
 
@@ -133,6 +163,90 @@ def crack_level(refinement: int, angle_deg: float = 0.0, offsets=OFFSETS, **kwar
     return {"refinement": refinement, "runs": runs, "errors": errs,
             "error": float(np.exp(np.mean(np.log(errs)))),
             "seconds": {k: float(sum(r["seconds"][k] for r in runs)) for k in STAGES}}
+
+
+# ------------------------------------------------------------------ inclined crack under compression
+def solve_compression_crack(refinement: int, offset=(0.0, 0.0), *, tip_refinement: float | None = None,
+                            h_far_factor: float = 20.0, size_gradient: float | None = None,
+                            newton: NewtonOptions = NewtonOptions()) -> dict:
+    """Mesh, discretize and solve the inclined crack under compression (module docstring) with
+    ``refinement`` = a/h; slip errors (tips excluded / included), the effective crack length
+    ``a_eff`` (:func:`effective_half_length`), diagnostics, stage timings.
+    ``tip_refinement``: the mesher's ratio (None: the ``[mesh]`` default); ``size_gradient``:
+    None for 2.5 h/a (every mesh size scales with h), a number for a fixed gradient."""
+    from ..scene import Mesh
+
+    t_start = time.perf_counter()
+    h = A / refinement
+    t, n, sn, tau = compression_frame()
+    centre = np.asarray(offset, dtype=float)
+    seg = np.r_[centre - A * t, centre + A * t][None, :]
+    net, _ = clean_network(seg, BOX, 1e-6)
+    tip = Mesh().tip_refinement if tip_refinement is None else tip_refinement
+    gradient = 2.5 * h / A if size_gradient is None else size_gradient
+    trimesh = mesh_network(net, BOX, h, h_far_factor * h, quiet=True, size_gradient=gradient,
+                           tip_refinement=None if tip >= 1.0 else tip)
+    mdg = build_mdgrid(trimesh, BOX)
+    t_mesh = time.perf_counter()
+    g = mdg.matrix
+    bc = mechanics_bc(mdg, {side: "fixed" for side in ("left", "right", "bottom", "top")})
+    ops = build_mechanics_operators(mdg, isotropic_stiffness(MU, LAM, g.num_cells), bc)
+    params = ContactParameters(friction=COMPRESSION["friction"], t_char=T_CHAR,
+                               c=default_contact_constant(E, 2.0 * HALF_WIDTH, T_CHAR))
+    cm = ContactMechanics(ops, params)
+    t_disc = time.perf_counter()
+    cm.assemble, t_asm = _timed(cm.assemble)
+    values = np.zeros((g.num_faces, 2))
+    outer = (mdg.face_side >= 0) & (mdg.face_side < FRACTURE_WALL)
+    xf = g.face_centers[outer] - centre
+    values[outer] = compression_displacement(xf[:, 0], xf[:, 1])
+    fr = mdg.fracture
+    res = cm.solve_step(cm.zeros(), cm.zeros(), values.ravel(), options=newton)
+    sp = cm.split(res.x)
+    jump = (ops.jump @ sp["u_m"]).reshape(-1, 2)
+    s = (fr.cell_centers - centre) @ t
+    exact = compression_slip(s)
+    slip = np.abs(jump[:, 0])
+    inner = np.abs(s) < (1.0 - TIP_EXCLUSION) * A
+    w = fr.cell_volumes
+
+    def rel(mask: np.ndarray) -> float:
+        return float(np.sqrt(np.sum(w[mask] * (slip[mask] - exact[mask]) ** 2) / np.sum(w[mask] * exact[mask] ** 2)))
+
+    out = {
+        "error": rel(inner), "error_tips": rel(np.ones(s.size, dtype=bool)),
+        "a_eff": effective_half_length(s, slip, exact),
+        "opening_max": float(np.abs(jump[:, 1]).max()), "cells": g.num_cells, "fracture_cells": fr.num_cells,
+        "unknowns": int(cm.unknowns.total), "iterations": res.iterations, "converged": bool(res.converged),
+        "slip": slip, "exact": exact, "s": s, "lengths": w,
+        "states": cm.states(res.x, cm.zeros(), cm.zeros()),
+    }
+    out["seconds"] = _split_seconds(time.perf_counter() - t_start, {
+        "mesh": t_mesh - t_start, "discretize": t_disc - t_mesh, "assemble": t_asm[0],
+        "solve": res.seconds_solve})
+    return out
+
+
+def effective_half_length(s: np.ndarray, slip: np.ndarray, exact: np.ndarray, reach: float = 0.9) -> float:
+    """The half-length a_eff of the least-squares fit slip^2 ~ c^2 (a_eff^2 - s^2) over the cells
+    with |s| <= ``reach`` a (the slip profile of a crack of half-length a_eff; ``exact`` only
+    selects the cells). a_eff - a measures the tips' compliance error."""
+    m = (np.abs(s) <= reach * A) & (exact > 0)
+    coef, *_ = np.linalg.lstsq(np.column_stack([np.ones(m.sum()), -s[m] ** 2]), slip[m] ** 2, rcond=None)
+    return float(np.sqrt(coef[0] / coef[1]))
+
+
+def compression_level(refinement: int, offsets=OFFSETS, **kwargs) -> dict:
+    """One level of the compression crack: :func:`solve_compression_crack` at every crack
+    position in ``offsets``; ``error`` / ``error_tips`` are the geometric means over them."""
+    runs = [solve_compression_crack(refinement, off, **kwargs) for off in offsets]
+    out = {"refinement": refinement, "runs": runs,
+           "fracture_cells": int(np.mean([r["fracture_cells"] for r in runs]))}
+    for key in ("error", "error_tips"):
+        out[key] = float(np.exp(np.mean(np.log([r[key] for r in runs]))))
+    out["a_eff"] = float(np.mean([r["a_eff"] for r in runs]))
+    out["seconds"] = {k: float(sum(r["seconds"][k] for r in runs)) for k in STAGES}
+    return out
 
 
 # ------------------------------------------------------------------ 1c Mandel

@@ -1,0 +1,197 @@
+"""Where the fracture error lives (issue 18): the Salt Cove h_fracture ladder with and without the
+mesher's tip/intersection grading, errors split by region, against one unrefined reference.
+
+    python benchmarks/fracture_error.py [--cache DIR] [--levels 2 1 0.5] [--refined 2 1]
+        [--ratio 0.05] [--reference 0.25] [--docs]
+
+Every run is a subprocess of the accuracy study (``refstate_dfm.studies.accuracy``, cached by
+key, the default forward run with its fixed, distributed injection source). Errors: relative L2
+against the reference run (unrefined, finest level), per quantity (t_n, |t_t|, slip of X0, a_mech
+and the fracture pressure change after the injection) and per region (cells within 2 h_fracture
+of a tip or intersection, "singular", vs the rest, "regular"; each normalized by the norm over
+all cells so the squares add up). ``--docs`` writes docs/data/accuracy/fracture_regions.{csv,json},
+the pointwise-error plot docs/figures/accuracy/fracture_pointwise.png and the generated section
+``fracture_regions`` of docs/accuracy_cost.md. Not a test; timings are of a shared machine.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from refstate_dfm.scene import load_scene
+from refstate_dfm.studies.accuracy import (
+    REGION_QUANTITIES,
+    REGIONS,
+    Config,
+    FractureMesh,
+    StudyPlan,
+    _fmt,
+    default_forward,
+    fracture_pointwise,
+    machine_description,
+    region_masks,
+    run_study,
+    scene_errors,
+    update_markers,
+    write_table,
+)
+
+QUANTITY_NAMES = {"traction_n": "t_n", "traction_t": "|t_t|", "slip": "slip", "aperture": "a_mech",
+                  "pressure": "Δp_f"}
+
+
+def plan(scene, levels, refined, ratio, reference) -> StudyPlan:
+    ref = Config("reference", f"h_fracture={_fmt(reference)}", (("mesh.h_fracture", reference),))
+    configs = [ref]
+    configs += [Config("uniform", f"h_fracture={_fmt(h)}", (("mesh.h_fracture", h),)) for h in levels]
+    configs += [Config("graded", f"h_fracture={_fmt(h)}, refinement={_fmt(ratio)}",
+                       (("mesh.h_fracture", h), ("mesh.tip_refinement", ratio),
+                        ("mesh.intersection_refinement", ratio))) for h in refined]
+    return StudyPlan("salt_cove_regions", configs, scene, ref, default_forward(scene))
+
+
+def rows_of(records, cache: Path) -> tuple[list[dict], dict]:
+    ref_rec = next(r for r in records if r.config.group == "reference")
+    ref = dict(np.load(cache / f"{ref_rec.key}.npz"))
+    memo: dict = {}
+    rows, arrays = [], {}
+    for rec in records:
+        res = rec.result
+        row = {"group": rec.config.group, "label": rec.config.label, "status": res.get("status"),
+               "h_fracture": res.get("h_fracture"), "cells": res.get("cells"),
+               "fracture_cells": res.get("fracture_cells"), "t_total": res.get("seconds", {}).get("total"),
+               "t_mesh": res.get("seconds", {}).get("mesh"), "load_average": res.get("load_average")}
+        if rec is not ref_rec and res.get("status") in ("ok", "not_converged"):
+            run = dict(np.load(cache / f"{rec.key}.npz"))
+            arrays[rec.config.label] = run
+            for k, v in scene_errors(run, ref, memo).items():
+                row[f"err_{k}"] = v
+        rows.append(row)
+    return rows, {"reference": ref, **arrays}
+
+
+def md_table(rows: list[dict]) -> str:
+    head = ["run", "cells", "fracture cells", "wall (s)", "singular cells"]
+    for q in REGION_QUANTITIES:
+        head += [f"{QUANTITY_NAMES[q]} all", "near tips/int.", "elsewhere"]
+    out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in rows:
+        if r["group"] == "reference":
+            continue
+        cells = [r["label"], str(r["cells"]), str(r["fracture_cells"]), f"{r['t_total']:.0f}",
+                 f"{100 * r.get('err_singular_cells', float('nan')):.0f} %"]
+        for q in REGION_QUANTITIES:
+            cells += [f"{r.get(f'err_{q}', float('nan')):.3g}"] + [
+                f"{r.get(f'err_{q}_{g}', float('nan')):.3g}" for g in REGIONS]
+        out.append("| " + " | ".join(cells) + " |")
+    return "\n".join(out)
+
+
+def orders(rows: list[dict]) -> str:
+    lines = []
+    for group in ("uniform", "graded"):
+        rs = sorted([r for r in rows if r["group"] == group and "err_traction_n" in r], key=lambda r: -r["h_fracture"])
+        for a, b in zip(rs, rs[1:]):
+            f = np.log(a["h_fracture"] / b["h_fracture"])
+            parts = []
+            for q in REGION_QUANTITIES:
+                for g in ("", *REGIONS):
+                    k = f"err_{q}" + (f"_{g}" if g else "")
+                    if k in a and k in b and a[k] > 0 and b[k] > 0:
+                        parts.append(f"{QUANTITY_NAMES[q]}{' ' + g if g else ''} {np.log(a[k] / b[k]) / f:.2f}")
+            lines.append(f"- {group} h_fracture {_fmt(a['h_fracture'])} → {_fmt(b['h_fracture'])}: " + ", ".join(parts))
+    return "\n".join(lines)
+
+
+def plot_pointwise(arrays: dict, labels: list[str], out: Path, n_fractures: int = 3) -> Path:
+    import matplotlib.pyplot as plt
+
+    ref = arrays["reference"]
+    ff = FractureMesh(ref["segments"])
+    box = ref["box"]
+    first = arrays[labels[0]]
+    # the longest polylines of the first run: chains of its segments (by input segment is not
+    # stored; use the fracture cells' straight runs: group cells by direction and line offset)
+    seg = first["segments"]
+    d = seg[:, 2:] - seg[:, :2]
+    ang = np.round(np.degrees(np.arctan2(d[:, 1], d[:, 0])) % 180.0, 1)
+    nrm = np.column_stack([-np.sin(np.radians(ang)), np.cos(np.radians(ang))])
+    off = np.round(np.einsum("ij,ij->i", nrm, seg[:, :2]), 1)
+    keys, inv, cnt = np.unique(np.column_stack([ang, off]), axis=0, return_inverse=True, return_counts=True)
+    picks = np.argsort(-cnt)[:n_fractures]
+    fig, axes = plt.subplots(len(picks), 2, figsize=(11, 2.8 * len(picks)), squeeze=False)
+    for row, k in enumerate(picks):
+        for col, q in enumerate(("traction_n", "aperture")):
+            ax = axes[row, col]
+            for label in labels:
+                run = arrays[label]
+                s2 = run["segments"]
+                d2 = s2[:, 2:] - s2[:, :2]
+                a2 = np.round(np.degrees(np.arctan2(d2[:, 1], d2[:, 0])) % 180.0, 1)
+                n2 = np.column_stack([-np.sin(np.radians(a2)), np.cos(np.radians(a2))])
+                o2 = np.round(np.einsum("ij,ij->i", n2, s2[:, :2]), 1)
+                m = (np.abs(a2 - keys[k, 0]) < 0.15) & (np.abs(o2 - keys[k, 1]) < 0.15)
+                if not m.any() or q not in run:
+                    continue
+                cf = FractureMesh(s2)
+                diff, avg = fracture_pointwise(cf, ff, run[q], ref[q])
+                scale = np.sqrt(np.mean(ref[q] ** 2))
+                t = np.array([np.cos(np.radians(keys[k, 0])), np.sin(np.radians(keys[k, 0]))])
+                s = cf.centers[m] @ t
+                o = np.argsort(s)
+                sing = region_masks(s2, box, float(run["h_fracture"]))["singular"][m][o]
+                line, = ax.plot(s[o], diff[m][o] / scale, lw=0.8, label=label)
+                ax.plot(s[o][sing], diff[m][o][sing] / scale, ".", ms=3, color=line.get_color())
+            ax.set_title(f"{QUANTITY_NAMES[q]}: fracture at {keys[k, 0]:.0f}°, offset {keys[k, 1]:.0f} m", fontsize=9)
+            ax.set_xlabel("position along the fracture (m)")
+            ax.set_ylabel("error / rms(reference)")
+            ax.grid(alpha=0.3)
+    axes[0, 0].legend(fontsize=7)
+    fig.suptitle("Pointwise fracture error against the reference (dots: within 2 h_fracture of a tip or "
+                 "intersection)", fontsize=9)
+    fig.tight_layout()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(out, dpi=110)
+    plt.close(fig)
+    return out
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("--scene", default="examples/scenes/salt_cove.toml")
+    p.add_argument("--cache", default=os.environ.get("REFSTATE_DFM_CACHE", str(Path.home() / ".cache" / "refstate_dfm"))
+                   + "/accuracy")
+    p.add_argument("--levels", type=float, nargs="+", default=[2.0, 1.0, 0.5])
+    p.add_argument("--refined", type=float, nargs="+", default=[2.0, 1.0])
+    p.add_argument("--ratio", type=float, default=0.05)
+    p.add_argument("--reference", type=float, default=0.25)
+    p.add_argument("--docs", action="store_true")
+    p.add_argument("--out", default="fracture_error_study")
+    args = p.parse_args(argv)
+    scene = load_scene(args.scene)
+    cache = Path(args.cache)
+    pl = plan(scene, args.levels, args.refined, args.ratio, args.reference)
+    records = run_study(pl, cache)
+    rows, arrays = rows_of(records, cache)
+    data = Path("docs/data/accuracy") if args.docs else Path(args.out)
+    figs = Path("docs/figures/accuracy") if args.docs else Path(args.out)
+    meta = {"machine": machine_description(), "forward": pl.forward, "reference": pl.reference.label}
+    write_table(rows, data / "fracture_regions", meta)
+    labels = [r["label"] for r in rows if r["group"] != "reference" and r["label"] in arrays]
+    chosen = [lab for lab in labels if lab.startswith(("h_fracture=1", "h_fracture=2"))][:4] or labels[:3]
+    fig = plot_pointwise(arrays, chosen, figs / "fracture_pointwise.png")
+    table = md_table(rows) + "\n\nObserved orders:\n\n" + orders(rows)
+    print(table)
+    print(json.dumps({"figure": str(fig)}))
+    if args.docs:
+        update_markers(Path("docs/accuracy_cost.md"), {"fracture_regions": table})
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

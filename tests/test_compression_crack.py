@@ -1,0 +1,120 @@
+"""The inclined crack under compression (friction tan 30 deg, 20 deg to the compression axis):
+closed form, slip error of the discrete solve, and the mesher's tip grading."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from refstate_dfm.verification.analytic import (
+    COMPRESSION,
+    LAM,
+    MU,
+    NU,
+    A,
+    E,
+    compression_displacement,
+    compression_drop,
+    compression_frame,
+    compression_slip,
+)
+from refstate_dfm.verification.problems import solve_compression_crack
+
+
+def _stress(x: float, y: float, h: float = 1e-7) -> np.ndarray:
+    """Plane-strain stress of the exact displacement by central differences."""
+    def u(px, py):
+        return compression_displacement(np.array([px]), np.array([py]))[0]
+
+    dx = (u(x + h, y) - u(x - h, y)) / (2 * h)
+    dy = (u(x, y + h) - u(x, y - h)) / (2 * h)
+    exx, eyy, exy = dx[0], dy[1], 0.5 * (dy[0] + dx[1])
+    tr = exx + eyy
+    return np.array([[LAM * tr + 2 * MU * exx, 2 * MU * exy], [2 * MU * exy, LAM * tr + 2 * MU * eyy]])
+
+
+def test_closed_form_resolved_stresses_and_slip_formula():
+    t, n, sn, tau = compression_frame()
+    th, S, mu = np.deg2rad(COMPRESSION["angle_deg"]), COMPRESSION["sigma"], COMPRESSION["friction"]
+    # uniaxial compression S along y, crack at th to it: sigma_n = -S sin^2, |tau| = S sin cos
+    assert sn == pytest.approx(-S * np.sin(th) ** 2, rel=1e-12)
+    assert abs(tau) == pytest.approx(S * np.sin(th) * np.cos(th), rel=1e-12)
+    assert compression_drop() == pytest.approx(S * np.sin(th) * (np.cos(th) - mu * np.sin(th)), rel=1e-12)
+    s = np.linspace(-1.2, 1.2, 25)
+    expect = 4 * (1 - NU**2) / E * compression_drop() * np.sqrt(np.clip(A**2 - s**2, 0, None))
+    np.testing.assert_allclose(compression_slip(s), expect, rtol=1e-14, atol=0)
+
+
+def test_closed_form_displacement_is_the_slipping_crack():
+    t, n, sn, tau = compression_frame()
+    # far field: the applied uniaxial compression (the perturbation decays like 1/r: 1e-6 at r ~ 400a)
+    np.testing.assert_allclose(_stress(300.0, 200.0) / COMPRESSION["sigma"], [[0, 0], [0, -1]], atol=1e-5)
+    for s0 in (0.3, -0.6, 0.8):
+        # on the crack face: normal stress unchanged, shear at the friction limit (sliding)
+        sig = _stress(*(s0 * t + 1e-5 * n), h=1e-8)
+        assert n @ sig @ n == pytest.approx(sn, rel=2e-3)
+        assert t @ sig @ n == pytest.approx(np.sign(tau) * COMPRESSION["friction"] * abs(sn), rel=5e-3)
+        up = compression_displacement(*(s0 * t + 1e-10 * n)[:, None])[0]
+        um = compression_displacement(*(s0 * t - 1e-10 * n)[:, None])[0]
+        assert (up - um) @ t == pytest.approx(np.sign(tau) * compression_slip(np.array([s0]))[0], rel=1e-6)
+        assert abs((up - um) @ n) < 1e-9 * abs((up - um) @ t)
+    # equilibrium away from the crack
+    h = 1e-4
+    p = np.array([0.7, 0.9])
+    div = ((_stress(p[0] + h, p[1])[:, 0] - _stress(p[0] - h, p[1])[:, 0])
+           + (_stress(p[0], p[1] + h)[:, 1] - _stress(p[0], p[1] - h)[:, 1])) / (2 * h)
+    assert np.abs(div).max() < 1e-4 * COMPRESSION["sigma"]
+
+
+def test_slip_error_at_a_coarse_level_and_the_tip_grading():
+    """Measured (docs/verification.md, centred crack, a/h = 10, where the size gradient 2.5 h/a is
+    the library's 0.25): 6.52 % (tips excluded) without grading, 2.05 % with tip_refinement =
+    0.05; the error falls with h at order 1.1-1.8, so a ~25 % margin on one level separates a
+    regression from mesh scatter. The tips' compliance error is a longer effective crack:
+    (a_eff - a)/h = 0.43 without grading, 0.07 with it."""
+    plain = solve_compression_crack(10, tip_refinement=1.0)
+    graded = solve_compression_crack(10, tip_refinement=0.05)
+    for r in (plain, graded):
+        assert r["converged"] and np.all(r["states"][np.abs(r["s"]) < 0.9] == 2)  # slipping
+        # closed: at most the tip cells open a little (measured <= 2.5e-3 of the peak slip)
+        assert r["opening_max"] < 1e-2 * r["exact"].max()
+    assert plain["error"] < 0.08 and graded["error"] < 0.026
+    assert graded["error"] < 0.5 * plain["error"] and graded["error_tips"] < 0.5 * plain["error_tips"]
+    assert graded["fracture_cells"] > plain["fracture_cells"]  # the tips really were refined
+    # the graded tip cells: the first cell is ~ h^2 / R = 0.1^2 / 0.5 = 0.02a, not h = 0.1a
+    tip = np.abs(graded["s"]) > 1.0 - 0.05
+    assert graded["lengths"][tip].min() < 0.04 and plain["lengths"].min() > 0.06
+    assert 0.3 < (plain["a_eff"] - A) / 0.1 < 0.55 and 0 < (graded["a_eff"] - A) / 0.1 < 0.15
+
+
+def test_effective_length_offset_scales_with_h():
+    """The slip is over-predicted because the discrete crack is longer: a_eff - a = c h with
+    c = 0.43 / 0.34 / 0.33 / 0.30 at a/h = 10 / 20 / 40 / 80 (the MPSA regions of the tip
+    nodes; docs/verification.md), so the slip error is first order. Measured at a/h = 20:
+    2.59 % (tips excluded), c = 0.340, order 1.33 from a/h = 10 (6.52 %)."""
+    r = solve_compression_crack(20, tip_refinement=1.0)
+    assert r["converged"] and r["fracture_cells"] == 40
+    assert r["error"] < 0.03 and r["error_tips"] < 0.04
+    assert np.log(0.0652 / r["error"]) / np.log(2) > 1.15
+    assert 0.25 < (r["a_eff"] - A) * 20 < 0.42
+    # the profile is the exact shape stretched to a_eff: uniform amplitude, no local tip error
+    mid = np.abs(r["s"]) < 0.3
+    ratio = r["slip"][mid] / r["exact"][mid]
+    assert ratio.mean() == pytest.approx(r["a_eff"] / A, rel=3e-3)
+
+
+@pytest.mark.slow
+def test_slip_convergence_default_refinement():
+    """The library's default (no tip grading), a/h = 40, 80 (80 / 160 fracture cells): measured
+    1.236 % / 0.554 %, order 1.16 (1.07 from a/h = 20); a/h = 160 is in docs/verification.md."""
+    errs = [solve_compression_crack(k, tip_refinement=1.0)["error"] for k in (40, 80)]
+    assert errs[0] < 0.014 and errs[1] < 0.0065
+    assert np.log(errs[0] / errs[1]) / np.log(2) > 1.0
+
+
+@pytest.mark.slow
+def test_slip_convergence_with_tip_grading():
+    """a/h = 20, 40 with tip_refinement = 0.05: the graded error is 0.170 % at the 80-cell
+    level a/h = 40 (119 cells after grading), order 1.76 from 20 (0.575 %)."""
+    errs = [solve_compression_crack(k, tip_refinement=0.05)["error"] for k in (20, 40)]
+    assert errs[0] < 0.007 and errs[1] < 0.0022
+    assert np.log(errs[0] / errs[1]) / np.log(2) > 1.5
