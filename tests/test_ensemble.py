@@ -124,6 +124,10 @@ def cluster():
      ">= 0"),
     ("[ensemble.parameters]\n\"fracture.friction\" = { distribution = \"uniform\", low = 0.1, high = 0.2 }\n"
      "[ensemble.sensitivity]\noutputs = [\"u0_mx\"]", "ensemble.sensitivity.outputs[0]", "did you mean 'u0_max'"),
+    ("[ensemble.parameters]\n\"initialization.max_iterations\" = { distribution = \"uniform\", low = 2, high = 5 }",
+     "ensemble.parameters.initialization.max_iterations.distribution", "choice of integers"),
+    ("[ensemble.parameters]\n\"solver.max_newton_iterations\" = { distribution = \"choice\", values = [20, 2.5] }",
+     "ensemble.parameters.solver.max_newton_iterations.values[1]", "expected an integer"),
 ])
 def test_ensemble_table_errors_name_the_key(table: str, key: str, words: str) -> None:
     with pytest.raises(SceneError) as err:
@@ -197,6 +201,26 @@ def test_sample_scene_applies_values_groups_and_paths() -> None:
     assert sample_scene(base, sc.ensemble, values, "direct").initialization.schedule == {}
     with pytest.raises(SceneError, match="fracture.friction: must be >= 0"):
         sample_scene(base, sc.ensemble, {**values, "fracture.friction": -0.1}, "direct")
+
+
+def test_integer_keys_are_sampled_by_choice() -> None:
+    """An integer key (here the initializer's iteration limit) is a choice of integers, passed to
+    the scene as an int; a limit of 1 is a planted initializer failure (the basin needs 3-4
+    iterations), recorded with its stop reason while the others complete."""
+    sc = scene("[ensemble]\nsamples = 6\nseed = 2\n[ensemble.parameters]\n"
+               "\"initialization.max_iterations\" = { distribution = \"choice\", values = [1, 30] }\n"
+               "\"fracture.friction\" = { distribution = \"uniform\", low = 0.5, high = 0.7 }")
+    p = sc.ensemble.parameters[0]
+    assert p.integer and p.distribution.values == (1, 30) and not sc.ensemble.parameters[1].integer
+    assert sc.ensemble.to_dict()["parameters"]["initialization.max_iterations"]["values"] == [1, 30]
+    one = sample_scene(sc.replace(), sc.ensemble, {"initialization.max_iterations": 30.0, "fracture.friction": 0.6})
+    assert one.initialization.max_iterations == 30 and isinstance(one.initialization.max_iterations, int)
+    res = rd.ensemble(sc, workers=0)
+    limit = res.dataset["inputs"].sel(parameter="initialization.max_iterations").values
+    assert set(limit.tolist()) == {1.0, 30.0}
+    assert res.ok.tolist() == (limit == 30).tolist()
+    for f in res.failures:
+        assert not f["converged"] and f["error_type"] == "" and f["stop_reason"], f
 
 
 # ------------------------------------------------------------------------------------------

@@ -11,6 +11,17 @@ only adds the task function :func:`run_sample` and the bookkeeping around it:
   every sample on ``base.with_scene(sample)``, which keeps the operators when only values change
   (``Model.with_scene`` lists the keys that force a rebuild); the BLAS/MKL threads of the
   worker processes are 1 (one process per core);
+* **one ordering per worker**: such samples also share the base model's linear solver and its
+  symbolic analysis (pardiso phase 11: fill-reducing ordering, matching and scaling; SuperLU: the
+  COLAMD permutation), which is *seeded* from one matrix, the first Jacobian the base scene's
+  initializer factorizes (computed once per worker, the run stopped there). A sample starts from
+  the seeded ordering and factorizes numerically only (each solve's residual is checked, and a
+  stale analysis is refreshed, as within one initialization); a sample whose initializer made
+  a new analysis (a refresh, a new sparsity pattern) leaves the solver to be seeded again
+  before the next one. So every sample's result depends only on its scene and the seed: the
+  same for any number of workers, any order and a resumed run, and equal to a fresh
+  ``build(sample).initialize()`` to round-off (not bitwise: a fresh build orders its own first
+  matrix);
 * **failures are results**: :func:`run_sample` never raises; a sample whose scene is invalid,
   whose model cannot be built or whose initializer (or forward run) fails is recorded with the
   exception type and message and the stop reason, and the ensemble goes on; a worker that dies
@@ -60,6 +71,10 @@ __all__ = ["run_ensemble", "run_sample", "SampleTask", "DistributedMissingError"
 
 #: environment of the local worker processes: one BLAS/MKL/OpenMP thread each (one process per core)
 WORKER_ENV = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1"}
+#: Dask configuration of the local workers: no statistical profiler (a thread that samples the
+#: running task's stack every 10 ms; measured once on Salt Cove coarse at load 12: 1.30 -> 1.18 s
+#: CPU per sample)
+WORKER_CONFIG = {"distributed.worker.profile.enabled": False}
 INSTALL_HINT = "pip install 'refstate-dfm[distributed]'"
 
 
@@ -114,18 +129,70 @@ class SampleTask:
     keep_fields: bool
 
 
-#: per process: the base model (and its distances) of the ensemble being run, by base key
-_MODELS: dict[str, tuple[Any, np.ndarray]] = {}
+@dataclass(eq=False)
+class _Base:
+    """Per process: the base model of the ensemble being run, its distances, the first matrix its
+    initializer factorizes (the seed of the shared solver's ordering) and whether the solver
+    holds the ordering of that seed now."""
+
+    model: Any
+    distance: np.ndarray
+    seed_matrix: Any = None
+    seeded: bool = False
 
 
-def _base_model(task: SampleTask, mdg: Any) -> tuple[Any, np.ndarray]:
+#: per process: the base model of the ensemble being run, by base key
+_MODELS: dict[str, _Base] = {}
+
+
+class _FirstMatrix(BaseException):
+    """Stops the base model's initializer at its first factorization (:func:`_first_matrix`)."""
+
+
+def _first_matrix(model: Any) -> Any:
+    """The first matrix the initializer of ``model`` factorizes (the run stops there), or None."""
+    import scipy.sparse as sps
+
+    from ..solvers.linear import DirectSolver
+
+    solver = getattr(model, "solver", None)
+    if not isinstance(solver, DirectSolver):  # (an iterative solver keeps no ordering to share)
+        return None
+    got: list[Any] = []
+
+    def capture(a: Any) -> Any:
+        got.append(sps.csr_matrix(a, dtype=np.float64, copy=True))
+        raise _FirstMatrix
+
+    solver.factorize = capture
+    try:
+        model.initialize()
+    except _FirstMatrix:
+        pass
+    except Exception:  # noqa: BLE001 - no seed: every sample then orders its own matrices
+        return None
+    finally:
+        del solver.factorize
+    return got[0] if got else None
+
+
+def _seed(base: _Base, solver: Any) -> None:
+    """Give ``solver`` the ordering of the seed matrix: a fresh analysis (pardiso phase 11, or
+    SuperLU's COLAMD) of it, and one solve (the residual that later reuses are checked against)."""
+    a = base.seed_matrix
+    solver.reset()
+    solver.factorize(a)(a @ np.ones(a.shape[1]))
+    base.seeded = True
+
+
+def _base_model(task: SampleTask, mdg: Any) -> _Base:
     hit = _MODELS.get(task.base_key)
     if hit is None:
         from ..model import build
 
         _MODELS.clear()  # one ensemble at a time per process
         model = build(task.base, mdg=mdg) if mdg is not None else build(task.base)
-        hit = _MODELS[task.base_key] = (model, fracture_distance(model.mdg))
+        hit = _MODELS[task.base_key] = _Base(model, fracture_distance(model.mdg), _first_matrix(model))
     return hit
 
 
@@ -140,12 +207,22 @@ def run_sample(task: SampleTask, mdg: Any = None) -> SampleRecord:
     t0, c0 = time.perf_counter(), time.process_time()
     rec = SampleRecord(task.index, dict(task.values), task.path, task.fingerprint)
     try:
-        base, dist = _base_model(task, mdg)
+        entry = _base_model(task, mdg)
+        base, dist = entry.model, entry.distance
         rec.rebuild = base.rebuild_for(task.scene)
-        model = base.with_scene(task.scene)
+        shared = rec.rebuild in ("none", "reuse") and entry.seed_matrix is not None
+        model = base.with_scene(task.scene, reset_solver=not shared)
         if model.mdg is not base.mdg:
             dist = fracture_distance(model.mdg)
-        init = model.initialize()
+        if shared:  # every sample starts from the seed's ordering (module docstring)
+            if not entry.seeded:
+                _seed(entry, model.solver)
+            analyses = model.solver.stats.analyses
+            entry.seeded = False  # (until the initializer returns without a new analysis)
+            init = model.initialize()
+            entry.seeded = model.solver.stats.analyses == analyses
+        else:
+            init = model.initialize()
         rec.converged, rec.stop_reason = bool(init.converged), str(init.stop_reason)
         rec.scalars, rec.arrays = sample_outputs(model, init, near=task.near, far=task.far, distance=dist,
                                                  keep_fields=task.keep_fields)
@@ -192,8 +269,12 @@ def _on_dask(tasks: list[SampleTask], mdg: Any, on_record: Callable[[SampleRecor
         except (OSError, TimeoutError, ValueError) as e:
             raise InputError(f"cannot connect to the Dask scheduler at {scheduler!r}: {_one_line(e)}") from None
     else:
-        cluster = distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                           dashboard_address=":0", silence_logs=logging.ERROR, env=dict(WORKER_ENV))
+        import dask
+
+        with dask.config.set(WORKER_CONFIG):  # (the nannies pass this configuration to their workers)
+            cluster = distributed.LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                               dashboard_address=":0", silence_logs=logging.ERROR,
+                                               env=dict(WORKER_ENV))
         client = distributed.Client(cluster)
     try:
         n_workers = len(client.scheduler_info().get("workers", {}))

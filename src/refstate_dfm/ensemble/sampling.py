@@ -131,12 +131,13 @@ def sample_scene(base: Scene, spec: EnsembleSpec, values: Mapping[str, float], p
     raw = copy.deepcopy(base._raw if base._raw is not None else base.to_dict())
     raw.pop("ensemble", None)
     overrides: dict[str, Any] = {}
+    integer = {p.key for p in spec.parameters if p.integer}
     for key, value in values.items():
         m = GROUP_KEY.fullmatch(key)
         if m:
             raw["fracture"]["groups"][int(m.group(1))][m.group(2)] = float(value)
         else:
-            overrides[key] = float(value)
+            overrides[key] = int(round(value)) if key in integer else float(value)
     schedule = _schedule(base, spec, values, path)
     if schedule != dict(base.initialization.schedule):
         overrides["initialization.schedule"] = {k: list(v) for k, v in schedule.items()}

@@ -28,7 +28,10 @@ Syntax (every key optional; ``refstate-dfm ensemble SCENE``, :func:`refstate_dfm
 Rules (validated here, errors name the key like every scene table):
 
 * a parameter key is a numeric scene key (the keys ``[initialization.schedule]`` accepts, e.g.
-  ``rock.shear_modulus``, ``mesh.h_fracture``) or ``fracture.groups[i].<key>`` for an existing
+  ``rock.shear_modulus``, ``mesh.h_fracture``), an integer scene key sampled by a ``choice`` of
+  integers (``initialization.max_iterations``, ``initialization.max_step_cuts``,
+  ``solver.max_newton_iterations``, ``solver.freeze_after``; the value is passed as an int), or
+  ``fracture.groups[i].<key>`` for an existing
   ``[[fracture.groups]]`` entry ``i`` (0-based) and a per-fracture key (``friction``,
   ``dilation_angle``, ``reference_aperture``, ...; the group's value is set, or added);
 * ``uniform`` needs ``low < high``, ``normal`` ``std > 0``, ``lognormal`` ``sigma > 0`` (``mean``
@@ -59,6 +62,7 @@ import numpy as np
 
 from ..scene import (
     FRACTURE_GROUP_KEYS,
+    TABLES,
     Fracture,
     SceneError,
     _check_keys,
@@ -184,10 +188,12 @@ class Distribution:
 
 @dataclass(frozen=True)
 class Parameter:
-    """A sampled scene key and its distribution."""
+    """A sampled scene key and its distribution (``integer``: an integer key, sampled by a
+    ``choice`` of integers)."""
 
     key: str
     distribution: Distribution
+    integer: bool = False
 
     @property
     def group(self) -> tuple[int, str] | None:
@@ -328,13 +334,32 @@ def _key_parser(key: str, keys: Mapping[str, Callable] | None, fracture_groups: 
     return keys[key]
 
 
+def _integer_keys() -> dict[str, Callable[[Any, str], Any]]:
+    """The integer scene keys (``initialization.max_iterations``, ...) and their parsers: the
+    fields whose parser returns an ``int`` (not a float) for an integer."""
+    out = {}
+    for name, cls in TABLES.items():
+        for f in dataclasses.fields(cls):
+            parse = f.metadata.get("parse")
+            if parse is None:
+                continue
+            try:
+                v = parse(10**6, f"{name}.{f.name}")
+            except (SceneError, TypeError, ValueError):
+                continue
+            if isinstance(v, int) and not isinstance(v, bool):
+                out[f"{name}.{f.name}"] = parse
+    return out
+
+
 def _numbers(value: Any, where: str, *, min_len: int = 1) -> tuple[float, ...]:
     if not isinstance(value, (list, tuple)) or len(value) < min_len:
         raise _fail(where, f"expected a list of at least {min_len} numbers, got {_describe(value)}")
     return tuple(_number()(v, f"{where}[{i}]") for i, v in enumerate(value))
 
 
-def _parse_distribution(raw: Any, where: str, check: Callable[[Any, str], Any] | None) -> Distribution:
+def _parse_distribution(raw: Any, where: str, check: Callable[[Any, str], Any] | None,
+                        integer: bool = False) -> Distribution:
     if not isinstance(raw, Mapping):
         raise _fail(where, f"expected a table {{ distribution = ..., ... }} ({', '.join(DISTRIBUTIONS)}), "
                            f"got {_describe(raw)}")
@@ -347,8 +372,13 @@ def _parse_distribution(raw: Any, where: str, check: Callable[[Any, str], Any] |
         if k not in raw:
             raise _fail(f"{where}.{k}", f"missing: a {kind} distribution needs {', '.join(required)}")
     num = _number()
+    if integer and kind != "choice":
+        raise _fail(f"{where}.distribution", f"an integer key is sampled by a choice of integers "
+                                             f"(distribution = \"choice\", values = [...]), not {kind!r}")
     if kind == "choice":
         values = _numbers(raw["values"], f"{where}.values", min_len=2)
+        if integer:  # the raw values, so that 3.0 or 2.5 is named as not an integer
+            values = tuple(check(v, f"{where}.values[{i}]") for i, v in enumerate(raw["values"]))  # type: ignore[misc]
         weights = None
         if "weights" in raw:
             weights = _numbers(raw["weights"], f"{where}.weights")
@@ -469,8 +499,10 @@ def parse_ensemble(raw: Any, *, keys: Mapping[str, Callable] | None = None, frac
     parameters = []
     for key, dist in _flatten_parameters(params_raw).items():
         where = f"ensemble.parameters.{key}"
-        check = _key_parser(key, keys, fracture_groups, where)
-        parameters.append(Parameter(key, _parse_distribution(dist, where, check)))
+        ints = _integer_keys() if keys is not None and key not in keys and "." in key else {}
+        integer = key in ints
+        check = ints[key] if integer else _key_parser(key, keys, fracture_groups, where)
+        parameters.append(Parameter(key, _parse_distribution(dist, where, check, integer), integer))
     paths = _parse_paths(raw["paths"], schedulable) if "paths" in raw else ()
     scheduled = set().union(*(p.schedule for p in paths)) if paths else set(schedule or {})
     for p in parameters:
