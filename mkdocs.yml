@@ -28,9 +28,14 @@ nav:
   - The model: model.md
   - Adding an effect: adding_an_effect.md
   - Initialization: initialization.md
+  - Iterative solvers: iterative_solvers.md
+  - "Iterative solvers: PETSc": iterative_solvers_petsc.md
   - "Heat (thermal effect)": thermal.md
   - "Heat: verification": thermal_verification.md
   - "Heat: Salt Cove": thermal_showcase.md
   - Salt Cove: salt_cove.md
   - Accuracy and cost: accuracy_cost.md
+  - Error indicators: error_indicators.md
   - Robustness (hard cases): robustness.md
+  - Iterative solvers: iterative_solvers.md
+  - Uncertainty of the reference state: uncertainty.md

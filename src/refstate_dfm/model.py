@@ -30,6 +30,7 @@ from .equations.parameters import Parameters
 from .equations.rock import rock_fields
 from .grids.mdgrid import MixedDimensionalGrid
 from .scene import Scene, SceneError
+from .solvers.factory import make_linear_solver
 from .solvers.linear import DirectSolver
 from .solvers.newton import NewtonOptions, NewtonResult, newton, residual_tolerance
 
@@ -164,11 +165,8 @@ class Model:
         for part in self.parts:
             counts.update(part.counts(self))
         self.unknowns, self.equations = fx.layout(self.parts, mdg, counts)
-        # "auto": pypardiso where installed (large systems), else SuperLU; "direct": SuperLU
-        # (SuperLU equilibrates each Newton Jacobian: the row scaling of solve_step is fixed at the
-        # start point while the contact rows change branch)
-        self.solver = DirectSolver({"direct": "scipy"}.get(sc.solver.linear_solver, sc.solver.linear_solver),
-                                   equilibrate=True)
+        # solver.linear_solver: a direct or iterative solver (solvers/factory.py)
+        self.solver = make_linear_solver(sc.solver.linear_solver, self)
         self.timings["discretize"] = time.perf_counter() - t0
 
     # ------------------------------------------------------------------ what is active
@@ -322,9 +320,11 @@ class Model:
         The RMS norm, not the max norm: on round-off-limited states (a 1e8 stiffness contrast)
         single rows sit at 1.4e3 eps |y| while Newton, in its RMS norm, cannot improve them."""
         z = np.zeros(self.unknowns.total) if dx is None else np.asarray(dx, dtype=float)
-        d, rs = self.newton_scaling(z, z, ref, np.inf, params)
-        eqs = self.residual(z, z, ref, np.inf, params, jacobian=False)
-        r = rs * np.concatenate([eqs[n].val for n in self.equations.names]) if z.size else z
+        # one assembly gives the residual and the steady Jacobian of its row scaling (as
+        # ``newton_scaling``, whose residual would be discarded)
+        d = self.increment_scale()
+        r0, jac0 = self.assemble(z, z, ref, np.inf, params)
+        r = self.row_scale((jac0 @ sps.diags(1.0 / d)).tocsr()) * r0 if z.size else z
         offset = d * self.unknowns.join({k: ref.get(k, n) for k, n in zip(self.unknowns.names, self.unknowns.sizes)})
         tol = residual_tolerance(self.newton_options(), d * z, offset)
         worst = int(np.argmax(np.abs(r))) if r.size else 0
@@ -500,7 +500,8 @@ class Model:
         step = time_step if time_step is not None else (sim.time_step if sim else 86400.0)
         if injection is None and sim is not None and sim.injection is not None:
             injection = {"point": sim.injection.point, "fracture_cell": sim.injection.fracture_cell,
-                         "rate": sim.injection.rate, "temperature": sim.injection.temperature}
+                         "rate": sim.injection.rate, "temperature": sim.injection.temperature,
+                         "length": sim.injection.length}
         params = self.params
         target = None
         if injection:
@@ -569,7 +570,7 @@ class Model:
             return "reuse"
         return "operators"
 
-    def with_scene(self, scene: Scene) -> Model:
+    def with_scene(self, scene: Scene, *, reset_solver: bool = True) -> Model:
         """A model of ``scene``, a variant of this model's scene, reusing what it can.
 
         * **Reused grid and operators** (``rebuild_for(scene) == "reuse"``) when only values the
@@ -595,7 +596,10 @@ class Model:
           outside ``[initialization]`` and ``[simulation]``.
         * **A full build** (new mesh) when a ``[domain]``, ``[fractures]`` or ``[mesh]`` key changes.
 
-        The ``[ensemble]`` table is ignored.
+        The ``[ensemble]`` table is ignored. ``reset_solver=False`` keeps the shared solver's
+        stored ordering (pardiso analysis, SuperLU permutation) for the variant: its result then
+        depends on that ordering (to round-off); the ensemble runner seeds it with the same matrix
+        before every sample (``ensemble/runner.py``).
         """
         kind = self.rebuild_for(scene)
         if kind == "mesh":
@@ -621,10 +625,12 @@ class Model:
             new.flow_bc = scene_flow_bc(scene, self.mdg)
             nodes = self.operators["flow"].fracture.dirichlet_nodes
             new.fracture_bc = fracture_boundary_pressure(scene, self.mdg, nodes) if nodes.size else np.zeros(0)
-        if scene.solver.linear_solver != self.scene.solver.linear_solver:
-            new.solver = DirectSolver({"direct": "scipy"}.get(scene.solver.linear_solver, scene.solver.linear_solver),
-                                      equilibrate=True)
-        reset = getattr(new.solver, "reset", None)
+        gmres = ("linear_solver", "gmres_restart", "gmres_tolerance", "gmres_max_iterations", "newton_tolerance")
+        if any(getattr(scene.solver, k) != getattr(self.scene.solver, k) for k in gmres) and (
+                scene.solver.linear_solver != self.scene.solver.linear_solver
+                or not isinstance(self.solver, DirectSolver)):
+            new.solver = make_linear_solver(scene.solver.linear_solver, new)
+        reset = getattr(new.solver, "reset", None) if reset_solver else None
         if reset is not None:  # a fresh ordering as in a new model: the result does not depend on earlier solves
             reset()
         return new

@@ -254,6 +254,10 @@ class Mesh:
     h_fracture: float = _spec(1.0, _number(gt=0), "m")
     h_far: float = _spec(30.0, _number(gt=0), "m")
     preset: str = _spec("none", _choice("none", "fast", "balanced", "accurate"))
+    #: graded refinement: element size at fracture tips / intersections as a fraction of
+    #: h_fracture (1 = none), graded back to h_fracture at 0.25 per unit distance (geometry.mesher)
+    tip_refinement: float = _spec(1.0, _number(gt=0, le=1), "-")
+    intersection_refinement: float = _spec(1.0, _number(gt=0, le=1), "-")
 
 
 @dataclass(frozen=True)
@@ -606,7 +610,14 @@ class Solver:
 
     newton_tolerance: float = _spec(1e-10, _number(gt=0), "-")
     max_newton_iterations: int = _spec(50, _integer(ge=1))
-    linear_solver: str = _spec("auto", _choice("auto", "direct", "pardiso"))
+    #: "auto": pardiso/SuperLU below 10^6 unknowns, "iterative" from there on (solvers/factory.py,
+    #: docs/iterative_solvers.md); "direct": SuperLU; "iterative": block-preconditioned GMRES
+    #: (pyamg); "petsc": the PETSc backend (petsc4py)
+    linear_solver: str = _spec("auto", _choice("auto", "direct", "pardiso", "iterative", "petsc"))
+    gmres_restart: int = _spec(40, _integer(ge=1))  # GMRES restart length (iterative)
+    #: relative GMRES tolerance |b - A x| <= tol |b|: the inexact-Newton forcing term (iterative)
+    gmres_tolerance: float = _spec(1e-8, _number(gt=0), "-")
+    gmres_max_iterations: int = _spec(400, _integer(ge=1))  # then the direct fallback or an error
     characteristic_traction: float = _spec(1.0e6, _number(gt=0), "Pa")
     contact_constant_scale: float = _spec(1.0, _number(gt=0), "-")
     discretization: str = _spec("mpfa", _choice("mpfa", "tpfa"))
@@ -617,12 +628,18 @@ class Solver:
 
 @dataclass(frozen=True)
 class Injection:
-    """Injection of ``rate`` kg/s into the fracture cell nearest ``point`` or a given cell."""
+    """Injection of ``rate`` kg/s into the fracture cell nearest ``point`` or a given cell.
+
+    ``length`` (m): with a ``point``, the rate is distributed over the fracture cells within
+    +-length/2 along the fracture from the point (on the polyline of the nearest cell),
+    proportionally to each cell's overlap with that interval, so the source does not move with
+    the mesh; 0 puts it all in the nearest cell."""
 
     point: tuple[float, float] | None = None
     fracture_cell: int | None = None
     rate: float = 1.0e-3
     temperature: float | None = None  # K, with the thermal effect (None: at the receiving cell's)
+    length: float = 0.0  # m
 
 
 @dataclass(frozen=True)
@@ -752,6 +769,8 @@ def _table_to_dict(name: str, obj: Any) -> dict[str, Any]:
                 d["injection"]["fracture_cell"] = inj.fracture_cell
             if inj.temperature is not None:
                 d["injection"]["temperature"] = inj.temperature
+            if inj.length:
+                d["injection"]["length"] = inj.length
         return d
     return {f.name: (list(v) if isinstance(v := getattr(obj, f.name), tuple) else v)
             for f in fields(obj) if not (name == "mesh" and f.name == "preset" and obj.preset == "none")}
@@ -971,7 +990,7 @@ def _parse_simulation(raw: Mapping[str, Any], domain: Domain) -> Simulation:
     where = "simulation.injection"
     if not isinstance(inj, Mapping):
         raise _fail(where, f"expected a table {{ point = [x, y], rate = q }}, got {_describe(inj)}")
-    _check_keys(inj, ["point", "fracture_cell", "rate", "temperature"], where)
+    _check_keys(inj, ["point", "fracture_cell", "rate", "temperature", "length"], where)
     if ("point" in inj) == ("fracture_cell" in inj):
         raise _fail(where, "give exactly one of injection.point or injection.fracture_cell")
     point = cell = None
@@ -987,7 +1006,10 @@ def _parse_simulation(raw: Mapping[str, Any], domain: Domain) -> Simulation:
         temp = _as_float(inj["temperature"], f"{where}.temperature")
         if not temp > 0:
             raise _fail(f"{where}.temperature", f"a temperature is in kelvin and positive, got {inj['temperature']!r}")
-    return dataclasses.replace(sim, injection=Injection(point, cell, rate, temp))  # type: ignore[arg-type]
+    length = _number(ge=0)(inj["length"], f"{where}.length") if "length" in inj else 0.0
+    if length and point is None:
+        raise _fail(f"{where}.length", "a source length needs injection.point (not fracture_cell)")
+    return dataclasses.replace(sim, injection=Injection(point, cell, rate, temp, length))  # type: ignore[arg-type]
 
 
 def _parse_ensemble(raw: Mapping[str, Any], fracture: Fracture, initialization: Initialization) -> Any:

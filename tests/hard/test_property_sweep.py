@@ -47,6 +47,9 @@ DOCUMENTED = {
     ("stopped", "cycling"): r"cycling between contact states.*cell \d+: ",
     ("stopped", "max_iterations"): r"residual history|without meeting the stopping rule",
     ("stopped", "non_finite"): r"non-finite .* in ",
+    # no static equilibrium (e.g. a through-going fracture with friction 0: the registry case
+    # zero_friction_through_going): the initializer names the blocks and their polylines
+    ("stopped", "no_equilibrium"): r"block \d+ \(bounded by polylines \[[\d, ]+\].*cannot be held",
     ("stopped", "singular"):
         r"singular Jacobian.*(empty equations|unknowns no equation|rigid-body mode|floating block)",
     ("raised", "SceneError"): r"^[\w.\[\]]+: |needs fractures",
