@@ -62,26 +62,14 @@ from refstate_dfm.io.plotting import network_bbox, plot_cell_field, plot_fractur
 
 # %%
 def find_scene(name: str = "salt_cove_thermal.toml"):
-    """The scene file ``name``: next to this notebook, below the working directory, or shipped
-    with the package; FileNotFoundError naming every place looked at. (Self-contained: the
-    tests execute this cell alone.)"""
-    import importlib.resources
+    """The scene file ``name`` (``refstate_dfm.data.find_scene``): next to this file when run as
+    a script, below the working directory, or shipped with the package. (Self-contained: the tests
+    execute this cell alone.)"""
     from pathlib import Path
 
-    looked = []
-    if "__file__" in globals():  # a script (runpy, python salt_cove_thermal.py); not under nbclient
-        looked.append(Path(__file__).resolve().parent / "scenes" / name)
-    looked += [Path.cwd() / "scenes" / name, Path.cwd() / "examples" / "scenes" / name]
-    for path in looked:
-        if path.is_file():
-            return path
-    packaged = importlib.resources.files("refstate_dfm").joinpath("scenes").joinpath(name)
-    if packaged.is_file():
-        return Path(str(packaged))
-    places = ", ".join(str(p) for p in looked)
-    raise FileNotFoundError(f"scene {name!r} not found; looked in {places} and in the package "
-                            f"(refstate_dfm/scenes/{name}). Run the notebook from examples/ or set "
-                            "the working directory to the repository root.")
+    from refstate_dfm.data import find_scene as lookup
+
+    return lookup(name, near=Path(__file__).resolve().parent if "__file__" in globals() else None)
 
 
 # %%

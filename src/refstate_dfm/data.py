@@ -136,6 +136,27 @@ def salt_cove(vertical: bool = True, path: str | os.PathLike[str] | None = None)
     return _fetch_into_cache(name)
 
 
+def find_scene(name: str, near: str | os.PathLike[str] | None = None) -> Path:
+    """The scene file ``name`` of the examples: in ``near/scenes`` (a script's own folder), then in
+    ``scenes/`` and ``examples/scenes/`` below the working directory (Jupyter runs a notebook in
+    its own folder), then among the scenes shipped with the package (``refstate_dfm/scenes/``).
+    FileNotFoundError naming every place looked at."""
+    import importlib.resources
+
+    looked = [Path(near) / "scenes" / name] if near is not None else []
+    looked += [Path.cwd() / "scenes" / name, Path.cwd() / "examples" / "scenes" / name]
+    for path in looked:
+        if path.is_file():
+            return path
+    packaged = importlib.resources.files("refstate_dfm").joinpath("scenes").joinpath(name)
+    if packaged.is_file():
+        return Path(str(packaged))
+    places = ", ".join(str(p) for p in looked)
+    raise FileNotFoundError(f"scene {name!r} not found; looked in {places} and in the package "
+                            f"(refstate_dfm/scenes/{name}). Run the notebook from examples/ or set "
+                            "the working directory to the repository root.")
+
+
 #: where :func:`synthetic_network` places its segments (xmin, ymin, xmax, ymax), m
 SYNTHETIC_REGION = (450.0, -3550.0, 550.0, -3450.0)
 

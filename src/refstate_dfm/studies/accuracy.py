@@ -783,18 +783,8 @@ def fracture_error(coarse: FractureMesh, fine: FractureMesh, v_coarse: np.ndarra
     """Relative L2 (length-weighted) error of coarse fracture cell values against the fine ones:
     each fine cell goes to the coarse cell nearest its midpoint, length-weighted averages are
     compared; coarse cells without fine cells take the fine cell nearest their midpoint."""
-    owner, _ = nearest_segment(coarse.segments, fine.centers)
-    n = coarse.segments.shape[0]
-    w = fine.lengths
-    length = np.bincount(owner, weights=w, minlength=n)
-    avg = np.bincount(owner, weights=w * v_fine, minlength=n)
-    covered = length > 0
-    avg[covered] /= length[covered]
-    if not covered.all():
-        miss = np.flatnonzero(~covered)
-        host, _ = nearest_segment(fine.segments, coarse.centers[miss])
-        avg[miss] = v_fine[host]
-    return _rel_l2(np.asarray(v_coarse, float) - avg, avg, coarse.lengths)
+    diff, avg = fracture_pointwise(coarse, fine, v_coarse, v_fine)
+    return _rel_l2(diff, avg, coarse.lengths)
 
 
 def singular_points(segments: np.ndarray, box: Sequence[float]) -> np.ndarray:
