@@ -20,7 +20,7 @@ from refstate_dfm.solvers.iterative import (
     IterativeSolver,
     gmres_right,
 )
-from refstate_dfm.solvers.linear import DirectSolver, LinearSolverError
+from refstate_dfm.solvers.linear import DirectSolver, KrylovError, LinearSolverError
 
 SCENES = Path(__file__).resolve().parents[1] / "examples" / "scenes"
 
@@ -128,7 +128,9 @@ def test_newton_fails_loudly_without_fallback():
     init = model.initialize()
     assert not init.converged
     assert "GMRES did not converge" in init.stop_reason and "residual history" in init.stop_reason
+    assert "newton_failed (linear_solver)" in init.stop_reason  # Newton's reason: not "singular"
     assert model.solver.krylov.failures >= 1 and model.solver.krylov.fallbacks == 0
+    assert isinstance(init.failure.__cause__, KrylovError)
 
 
 def test_gmres_right_matches_a_direct_solve():

@@ -58,7 +58,7 @@ import scipy.sparse as sps
 import scipy.sparse.linalg as spla
 
 from .blocks import BlockLayout
-from .linear import DirectSolver, Factorization, LinearSolverError, SolverStats
+from .linear import DirectSolver, Factorization, KrylovError, LinearSolverError, SolverStats
 
 log = logging.getLogger(__name__)
 
@@ -511,7 +511,7 @@ class IterativeSolver:
         if not self.fallback or a.shape[0] > self.fallback_max_size:
             why = "fallback disabled" if not self.fallback else \
                 f"{a.shape[0]} unknowns > fallback_max_size {self.fallback_max_size}"
-            raise LinearSolverError(f"iterative: {what}; no direct fallback ({why})")
+            raise KrylovError(f"iterative: {what}; no direct fallback ({why})")
         warnings.warn(f"iterative: {what}; solved by the direct solver instead", IterativeFallbackWarning,
                       stacklevel=3)
         log.warning("iterative solver fell back to the direct solver: %s", what)

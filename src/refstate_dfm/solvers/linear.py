@@ -47,6 +47,11 @@ class LinearSolverError(NumericalError):
     """The linear system could not be factorized (singular or non-finite matrix)."""
 
 
+class KrylovError(LinearSolverError):
+    """An iterative solve (``solvers/iterative.py``, ``solvers/petsc.py``) did not reach its
+    tolerance; the message carries the residual history."""
+
+
 def pardiso_disabled() -> bool:
     """True when ``REFSTATE_DFM_NO_PARDISO`` is set to a true value (see the module docstring)."""
     return os.environ.get(NO_PARDISO_ENV, "").strip().lower() not in ("", "0", "false", "no", "off")

@@ -42,6 +42,7 @@ Failure reasons (:class:`NewtonError.reason`):
 * ``'cycling'``: the cycling guard froze cells and the frozen state was not consistent (or
   Newton did not converge even with the frozen cells); names the cells and their states;
 * ``'singular'``: the Jacobian could not be factorized (empty equations/unknowns named);
+* ``'linear_solver'``: an iterative linear solve did not converge (its residual history named);
 * ``'non_finite'``: a residual had NaN/inf entries (their equations named).
 """
 from __future__ import annotations
@@ -55,10 +56,10 @@ import numpy as np
 import scipy.sparse as sps
 
 from ..errors import NumericalError
-from .linear import DirectSolver, LinearSolverError, SolverStats
+from .linear import DirectSolver, KrylovError, LinearSolverError, SolverStats
 
 Residual = Callable[[np.ndarray], tuple[np.ndarray, sps.spmatrix]]
-REASONS = ("max_iterations", "cycling", "singular", "non_finite")
+REASONS = ("max_iterations", "cycling", "singular", "non_finite", "linear_solver")
 STATE_NAMES = ("open", "stick", "slip")
 log = logging.getLogger(__name__)
 
@@ -139,7 +140,7 @@ class NewtonResult:
 
 class NewtonError(NumericalError):
     """Newton failed; ``reason`` is one of :data:`REASONS` (see the module docstring):
-    'max_iterations', 'cycling', 'singular', 'non_finite'. ``cells`` are the flipping/cycling
+    'max_iterations', 'cycling', 'singular', 'non_finite', 'linear_solver'. ``cells`` are the flipping/cycling
     fracture cells or the non-finite equations; ``history`` the iterations done."""
 
     def __init__(self, reason: str, message: str, history: list[NewtonIteration],
@@ -218,6 +219,9 @@ def newton(
         t1 = time.perf_counter()
         try:
             dx = -solver.factorize(jac)(r)
+        except KrylovError as e:
+            raise NewtonError("linear_solver", f"the linear solve of iteration {it} did not converge: {e}",
+                              history) from e
         except LinearSolverError as e:
             raise NewtonError("singular", f"singular Jacobian at iteration {it}: {e}; "
                               f"{_singular_hint(sps.csr_matrix(jac), name, name_cols)}", history) from e

@@ -39,7 +39,7 @@ Frobenius norm) from the one it was built for and the solve with it converged in
 matrix (the assembly is serial and repeated on each), passes the rows it owns to a distributed
 AIJ Mat and gathers the solution: only the solve is distributed.
 
-**Failure.** No convergence: :class:`~refstate_dfm.solvers.linear.LinearSolverError` naming the
+**Failure.** No convergence: :class:`~refstate_dfm.solvers.linear.KrylovError` (a LinearSolverError) naming the
 KSP converged reason and the residual history. Never a silent wrong step.
 """
 from __future__ import annotations
@@ -52,7 +52,7 @@ import numpy as np
 import scipy.sparse as sps
 
 from .blocks import BlockLayout
-from .linear import Factorization, LinearSolverError, SolverStats, _Pattern
+from .linear import Factorization, KrylovError, LinearSolverError, SolverStats, _Pattern
 
 #: how to get petsc4py, measured on Debian 12 (bookworm) as root (docs/iterative_solvers_petsc.md)
 INSTALL_HINT = (
@@ -389,7 +389,7 @@ class PetscSolver:
                 self._built = None
                 shown = ", ".join(f"{h:.3e}" for h in hist[:5])
                 tail = ", ".join(f"{h:.3e}" for h in hist[-5:]) if hist.size > 5 else ""
-                raise LinearSolverError(
+                raise KrylovError(
                     f"petsc {self.ksp_type} did not converge: reason {_reason_name(PETSc, reason)} ({reason}) after "
                     f"{its} iterations (rtol {self.rtol:g}, atol {self.atol:g}, |b| {np.linalg.norm(b):.3e}); "
                     f"residual history [{shown}{' ... ' + tail if tail else ''}]")
