@@ -7,6 +7,7 @@ working directory ``cwd`` is not examples/, so a notebook must find its scenes b
 from __future__ import annotations
 
 import os
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -43,3 +44,15 @@ def execute_notebook(notebook: Path, env: dict[str, str], cwd: Path, timeout: in
     code = f"import runpy; runpy.run_path({str(notebook)!r}, run_name='__main__')"
     subprocess.run([sys.executable, "-c", code], cwd=cwd, env={**os.environ, **env}, check=True, timeout=timeout)
     return "runpy"
+
+
+def find_scene_cell(notebook: Path, name: str, script: bool) -> Path:
+    """Execute only the notebook's (self-contained) ``find_scene`` cell and look ``name`` up, as
+    a script (``__file__`` set to the notebook) or as under nbclient (no ``__file__``)."""
+    cells = re.split(r"^# %%.*$", notebook.read_text(encoding="utf-8"), flags=re.M)
+    (cell,) = [c for c in cells if "def find_scene(" in c]
+    ns: dict = {"__name__": f"{notebook.stem}_lookup"}
+    if script:
+        ns["__file__"] = str(notebook)
+    exec(compile(cell, str(notebook), "exec"), ns)
+    return ns["find_scene"](name)

@@ -13,12 +13,11 @@ from __future__ import annotations
 
 import importlib.resources
 import json
-import re
 from pathlib import Path
 
 import pytest
 
-from notebooks import execute_notebook
+from notebooks import execute_notebook, find_scene_cell
 
 REPO = Path(__file__).resolve().parents[1]
 NOTEBOOK = REPO / "examples" / "salt_cove.py"
@@ -92,19 +91,8 @@ def test_forward_runs(results):
     assert dp[0] > 0.0 and all(b > a for a, b in zip(dp, dp[1:]))
 
 
-def _lookup_cell() -> str:
-    """The source of the notebook cell that defines ``find_scene`` (self-contained)."""
-    cells = re.split(r"^# %%.*$", NOTEBOOK.read_text(encoding="utf-8"), flags=re.M)
-    (cell,) = [c for c in cells if "def find_scene(" in c]
-    return cell
-
-
 def _find_scene(name: str, script: bool):
-    ns = {"__name__": "salt_cove_lookup"}
-    if script:
-        ns["__file__"] = str(NOTEBOOK)
-    exec(compile(_lookup_cell(), str(NOTEBOOK), "exec"), ns)
-    return ns["find_scene"](name)
+    return find_scene_cell(NOTEBOOK, name, script)
 
 
 def test_find_scene_as_a_script_from_another_folder(tmp_path, monkeypatch):

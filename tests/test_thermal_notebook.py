@@ -19,12 +19,11 @@ from __future__ import annotations
 
 import importlib.resources
 import json
-import re
 from pathlib import Path
 
 import pytest
 
-from notebooks import execute_notebook
+from notebooks import execute_notebook, find_scene_cell
 
 REPO = Path(__file__).resolve().parents[1]
 NOTEBOOK = REPO / "examples" / "salt_cove_thermal.py"
@@ -161,18 +160,8 @@ def test_newton_per_step_is_moderate(results):
     assert len(r["newton_thermal"]) == len(r["newton_isothermal"]) == 10
 
 
-def _lookup_cell() -> str:
-    cells = re.split(r"^# %%.*$", NOTEBOOK.read_text(encoding="utf-8"), flags=re.M)
-    (cell,) = [c for c in cells if "def find_scene(" in c]
-    return cell
-
-
 def _find_scene(name: str, script: bool):
-    ns = {"__name__": "salt_cove_thermal_lookup"}
-    if script:
-        ns["__file__"] = str(NOTEBOOK)
-    exec(compile(_lookup_cell(), str(NOTEBOOK), "exec"), ns)
-    return ns["find_scene"](name)
+    return find_scene_cell(NOTEBOOK, name, script)
 
 
 def test_find_scene_thermal(tmp_path, monkeypatch):
