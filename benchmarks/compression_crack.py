@@ -1,19 +1,23 @@
 """The inclined crack under compression (issue 18): slip-error ladder and the tip diagnosis.
 
-Per level a/h (2 a/h fracture cells without tip grading): the relative L2 slip error with the
-tips' outer 10 % excluded / included and the effective half-length a_eff of the discrete slip
-profile (fit slip^2 ~ c^2 (a_eff^2 - s^2) on |s| <= 0.9a), for the centred crack
+Per level: the relative L2 slip error with the tips' outer 10 % excluded / included and the
+effective half-length a_eff of the discrete slip profile (fit slip^2 ~ c^2 (a_eff^2 - s^2) on
+|s| <= 0.9a), for the centred crack
 (:func:`~refstate_dfm.verification.problems.solve_compression_crack`) or the 5-position
-geometric mean (``--offsets``). ``--gradient`` sets a fixed mesh size gradient (default: 2.5 h/a,
-self-similar refinement); ``--tip`` the mesher's tip_refinement (default: the ``[mesh]`` default).
+geometric mean (``--offsets``). The levels are fracture-cell counts (``--cells``, default 20 ...
+320: a/h from :func:`~refstate_dfm.verification.problems.compression_refinement`, so the graded
+mesh has that many fracture cells) or a/h (``--levels``); the order is taken against the
+fracture-cell count. ``--tip`` sets the mesher's tip_refinement (default: the ``[mesh]``
+default, 0.5), ``--gradient`` a fixed mesh size gradient (default: 2.5 h/a, self-similar).
 
-    python benchmarks/compression_crack.py --levels 10 20 40 80
-    python benchmarks/compression_crack.py --levels 10 20 40 --gradient 0.25
+    python benchmarks/compression_crack.py                      # the default ladder, 20-320 cells
+    python benchmarks/compression_crack.py --cells 20 40 80 160 --tip 1
+    python benchmarks/compression_crack.py --levels 10 20 40 --gradient 0.25 --tip 1
     python benchmarks/compression_crack.py --levels 10 20 40 --modes   # mode I vs mode II, no contact
 
-``--modes``: on the compression crack's mesh, the open traction-free crack (contact off) loaded
-by a far-field shear (mode II, the same slip profile as the compression case) and by a far-field
-tension (mode I, Sneddon's opening): which mode the tips' error belongs to.
+``--modes``: on the compression crack's ungraded mesh, the open traction-free crack (contact
+off) loaded by a far-field shear (mode II, the same slip profile as the compression case) and by
+a far-field tension (mode I, Sneddon's opening): which mode the tips' error belongs to.
 """
 from __future__ import annotations
 
@@ -33,6 +37,7 @@ from refstate_dfm.verification.problems import (
     BOX,
     TIP_EXCLUSION,
     compression_level,
+    compression_refinement,
     effective_half_length,
     solve_compression_crack,
 )
@@ -63,7 +68,8 @@ def open_crack_field(x: np.ndarray, y: np.ndarray, mode: int, load: float) -> np
 
 def open_crack(refinement: int, mode: int) -> tuple[float, float]:
     """(error with the tips excluded, a_eff) of the jump component of ``mode`` on the mesh of
-    :func:`solve_compression_crack` (centred, no tip grading), contact off."""
+    :func:`solve_compression_crack` (centred, no tip grading: the diagnosis of the ungraded
+    tips), contact off."""
     h = A / refinement
     t = compression_frame()[0]
     net, _ = clean_network(np.r_[-A * t, A * t][None, :], BOX, 1e-6)
@@ -87,7 +93,9 @@ def open_crack(refinement: int, mode: int) -> tuple[float, float]:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--levels", type=int, nargs="+", default=[10, 20, 40, 80])
+    ap.add_argument("--cells", type=int, nargs="+", default=None,
+                    help="fracture-cell counts (default 20 40 80 160 320)")
+    ap.add_argument("--levels", type=float, nargs="+", default=None, help="a/h instead of --cells")
     ap.add_argument("--gradient", type=float, default=None, help="fixed size gradient (default 2.5 h/a)")
     ap.add_argument("--tip", type=float, default=None, help="tip_refinement (default: [mesh] default)")
     ap.add_argument("--hfar", type=float, default=20.0, help="h_far / h")
@@ -96,14 +104,20 @@ def main() -> None:
     a = ap.parse_args()
     if a.modes:
         print("a/h | mode I error | (a_eff - a)/h | mode II error | (a_eff - a)/h")
-        for k in a.levels:
+        for k in a.levels or (10, 20, 40, 80):
+            k = int(k)
             (e1, a1), (e2, a2) = open_crack(k, 1), open_crack(k, 2)
             print(f"{k} | {100 * e1:.3f} % | {(a1 - A) * k:+.3f} | {100 * e2:.3f} % | {(a2 - A) * k:+.3f}", flush=True)
         return
+    if a.levels is not None:
+        levels = list(a.levels)
+    else:
+        levels = [compression_refinement(n, a.tip) for n in (a.cells or (20, 40, 80, 160, 320))]
     kw = dict(tip_refinement=a.tip, size_gradient=a.gradient, h_far_factor=a.hfar)
-    print("a/h | cells | fracture cells | error (tips excl.) | tips incl. | (a_eff - a)/h | order | seconds")
-    prev = None
-    for k in a.levels:
+    print("a/h | cells | fracture cells | error (tips excl.) | tips incl. | (a_eff - a)/h | order | order incl. "
+          "| seconds")
+    rows = []
+    for k in levels:
         t0 = time.perf_counter()
         if a.offsets:
             r = compression_level(k, **kw)
@@ -111,10 +125,19 @@ def main() -> None:
         else:
             r = solve_compression_crack(k, **kw)
             cells = r["cells"]
-        order = "" if prev is None else f"{np.log(prev / r['error']) / np.log(2):.2f}"
-        print(f"{k} | {cells} | {r['fracture_cells']} | {100 * r['error']:.3f} % | {100 * r['error_tips']:.3f} % | "
-              f"{(r['a_eff'] - A) * k / A:+.3f} | {order} | {time.perf_counter() - t0:.1f}", flush=True)
-        prev = r["error"]
+        n = r["fracture_cells"]
+        orders = ["", ""] if not rows else [
+            f"{np.log(rows[-1][key] / r[key]) / np.log(n / rows[-1]['n']):.2f}" for key in ("error", "error_tips")]
+        print(f"{k:.2f} | {cells} | {n} | {100 * r['error']:.3f} % | {100 * r['error_tips']:.3f} % | "
+              f"{(r['a_eff'] - A) * k / A:+.3f} | {orders[0]} | {orders[1]} | {time.perf_counter() - t0:.1f}",
+              flush=True)
+        rows.append({"n": n, "error": r["error"], "error_tips": r["error_tips"]})
+    for lo in rows:
+        for hi in rows:
+            if hi["n"] == 4 * lo["n"]:
+                print(f"order {lo['n']} -> {hi['n']} fracture cells: "
+                      f"{np.log(lo['error'] / hi['error']) / np.log(4):.2f} (tips excl.), "
+                      f"{np.log(lo['error_tips'] / hi['error_tips']) / np.log(4):.2f} (tips incl.)")
 
 
 if __name__ == "__main__":

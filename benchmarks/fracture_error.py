@@ -1,5 +1,7 @@
-"""Where the fracture error lives (issue 18): the Salt Cove h_fracture ladder with and without the
-mesher's tip/intersection grading, errors split by region, against one unrefined reference.
+"""Where the fracture error lives (issue 18): the Salt Cove h_fracture ladder ungraded
+("uniform", ``tip_refinement = intersection_refinement = 1``), with the library's default tip
+grading ("default", ``[mesh] tip_refinement``'s default) and with strong tip and intersection
+grading ("graded", ``--ratio``), errors split by region, against one ungraded reference.
 
     python benchmarks/fracture_error.py [--cache DIR] [--levels 2 1 0.5] [--refined 2 1]
         [--ratio 0.05] [--reference 0.25] [--docs]
@@ -23,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from refstate_dfm.scene import load_scene
+from refstate_dfm.scene import Mesh, load_scene
 from refstate_dfm.studies.accuracy import (
     REGION_QUANTITIES,
     REGIONS,
@@ -46,9 +48,13 @@ QUANTITY_NAMES = {"traction_n": "t_n", "traction_t": "|t_t|", "slip": "slip", "a
 
 
 def plan(scene, levels, refined, ratio, reference) -> StudyPlan:
-    ref = Config("reference", f"h_fracture={_fmt(reference)}", (("mesh.h_fracture", reference),))
+    off = (("mesh.tip_refinement", 1.0), ("mesh.intersection_refinement", 1.0))
+    ref = Config("reference", f"h_fracture={_fmt(reference)}", (("mesh.h_fracture", reference), *off))
     configs = [ref]
-    configs += [Config("uniform", f"h_fracture={_fmt(h)}", (("mesh.h_fracture", h),)) for h in levels]
+    configs += [Config("uniform", f"h_fracture={_fmt(h)}", (("mesh.h_fracture", h), *off)) for h in levels]
+    tip = Mesh().tip_refinement  # the library's default grading (tips only)
+    configs += [Config("default", f"h_fracture={_fmt(h)}, default tips={_fmt(tip)}", (("mesh.h_fracture", h),))
+                for h in levels]
     configs += [Config("graded", f"h_fracture={_fmt(h)}, refinement={_fmt(ratio)}",
                        (("mesh.h_fracture", h), ("mesh.tip_refinement", ratio),
                         ("mesh.intersection_refinement", ratio))) for h in refined]
@@ -94,7 +100,7 @@ def md_table(rows: list[dict]) -> str:
 
 def orders(rows: list[dict]) -> str:
     lines = []
-    for group in ("uniform", "graded"):
+    for group in ("uniform", "default", "graded"):
         rs = sorted([r for r in rows if r["group"] == group and "err_traction_n" in r], key=lambda r: -r["h_fracture"])
         for a, b in zip(rs, rs[1:]):
             f = np.log(a["h_fracture"] / b["h_fracture"])

@@ -19,8 +19,8 @@ from scenes import TINY
 REPO = Path(__file__).resolve().parents[1]
 MESH_KEYS = {"matrix_cells", "fracture_cells", "interface_cells", "intersections", "min_angle_deg"}
 SUMMARY_KEYS = {"version", "scene", "mesh", "timings", "cleaning", "files"}
-#: the [mesh] keys of graded refinement at their defaults (off), as the summary echoes them
-UNREFINED = {"tip_refinement": 1.0, "intersection_refinement": 1.0}
+#: the [mesh] keys of graded refinement at their defaults (scene.Mesh), as the summary echoes them
+DEFAULT_GRADING = {k: getattr(refstate_dfm.scene.Mesh(), k) for k in ("tip_refinement", "intersection_refinement")}
 
 def run(*args: str, cwd: Path | None = None, env: dict[str, str] | None = None) -> subprocess.CompletedProcess:
     """``python -m refstate_dfm ARGS`` with this checkout's sources first on the path."""
@@ -55,7 +55,7 @@ def test_mesh_json_prints_only_the_summary(tiny):
     assert mesh["intersections"] == 1 and 0 < mesh["min_angle_deg"] < 60
     assert mesh["matrix_cells"] > 50
     assert summary["files"] == []
-    assert summary["scene"]["mesh"] == {"h_fracture": 0.5, "h_far": 2.0, **UNREFINED}
+    assert summary["scene"]["mesh"] == {"h_fracture": 0.5, "h_far": 2.0, **DEFAULT_GRADING}
     assert summary["scene"]["effects"]["contact"] is True
     assert summary["cleaning"]["crossings"] == 1
     assert {"clean", "mesh", "grid", "total"} <= set(summary["timings"])
@@ -74,7 +74,7 @@ def test_mesh_set_overrides(tiny):
     r = run("mesh", str(tiny), "--json", "--set", "mesh.h_fracture=0.25", "--set", "mesh.h_far=1")
     assert r.returncode == 0, r.stderr
     fine = json.loads(r.stdout)
-    assert fine["scene"]["mesh"] == {"h_fracture": 0.25, "h_far": 1.0, **UNREFINED}
+    assert fine["scene"]["mesh"] == {"h_fracture": 0.25, "h_far": 1.0, **DEFAULT_GRADING}
     assert fine["mesh"]["fracture_cells"] > coarse["fracture_cells"]
     assert fine["mesh"]["matrix_cells"] > coarse["matrix_cells"]
 
@@ -189,7 +189,7 @@ def test_demo_on_salt_cove(tmp_path, data_dir):
     assert r.returncode == 0, r.stderr
     s = json.loads(r.stdout)
     assert s["demo"]["network"] == "salt_cove"
-    assert s["scene"]["mesh"] == {"h_fracture": 2.0, "h_far": 50.0, **UNREFINED}
+    assert s["scene"]["mesh"] == {"h_fracture": 2.0, "h_far": 50.0, **DEFAULT_GRADING}
     assert s["scene"]["fractures"]["file"].endswith("salt_cove_fractures_vertical.csv")
     assert s["cleaning"]["points"] == 247 and s["cleaning"]["edges"] == 303
     assert s["cleaning"]["crossings"] == 36
@@ -327,6 +327,8 @@ def test_init_adapt_writes_both_levels_and_indicator_fields(tiny, tmp_path, caps
     """``init --adapt`` (in this process): the adapt block (cells and estimates of both levels),
     the indicator block and the indicator fields in the VTU files; --target-error needs --adapt."""
     out = tmp_path / "adapt"
+    assert cli.main(["mesh", str(tiny), "--json"]) == 0
+    scene_cells = json.loads(capsys.readouterr().out)["mesh"]["matrix_cells"]  # the tiny scene's own mesh
     code = cli.main(["init", str(tiny), "--adapt", "--json", "--out", str(out),
                      "--set", "loads.stress=[-1.0e6, -5.0e6, 0.0]", "--set", "fracture.friction=0.3"])
     captured = capsys.readouterr()
@@ -334,8 +336,8 @@ def test_init_adapt_writes_both_levels_and_indicator_fields(tiny, tmp_path, caps
     s = json.loads(captured.out)
     a = s["adapt"]
     assert a["remeshed"] is True and a["target_error"] == pytest.approx(0.5 * a["before"]["estimate"])
-    assert a["after"]["matrix_cells"] > a["before"]["matrix_cells"] == 416  # 416: the tiny mesh
-    assert a["after"]["estimate"] < a["before"]["estimate"]  # measured 0.053 -> 0.031
+    assert a["after"]["matrix_cells"] > a["before"]["matrix_cells"] == scene_cells
+    assert a["after"]["estimate"] < a["before"]["estimate"]  # measured 0.047 -> 0.030 (0.053 -> 0.031 ungraded)
     assert s["mesh"]["matrix_cells"] == a["after"]["matrix_cells"]
     assert s["error_indicators"]["mechanics"]["cells"] == a["after"]["matrix_cells"]
     assert {"first_solve", "remesh", "second_solve", "total"} <= set(a["seconds"])

@@ -1,10 +1,12 @@
 """The inclined crack under compression (friction tan 30 deg, 20 deg to the compression axis):
-closed form, slip error of the discrete solve, and the mesher's tip grading."""
+closed form, slip error of the discrete solve, and the mesher's tip grading (the library default
+``[mesh] tip_refinement`` = 0.5 and others)."""
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
+from refstate_dfm.scene import Mesh
 from refstate_dfm.verification.analytic import (
     COMPRESSION,
     LAM,
@@ -17,7 +19,7 @@ from refstate_dfm.verification.analytic import (
     compression_frame,
     compression_slip,
 )
-from refstate_dfm.verification.problems import solve_compression_crack
+from refstate_dfm.verification.problems import compression_refinement, crack_setup, solve_compression_crack
 
 
 def _stress(x: float, y: float, h: float = 1e-7) -> np.ndarray:
@@ -102,10 +104,51 @@ def test_effective_length_offset_scales_with_h():
     assert ratio.mean() == pytest.approx(r["a_eff"] / A, rel=3e-3)
 
 
+def test_fracture_cell_count_of_the_graded_mesh():
+    """compression_refinement(N, r) is the a/h at which the graded crack has N fracture cells
+    ((3 - r) a/h: the integral of 1 / size over the grading radius 0.5a at both tips)."""
+    for r in (1.0, 0.5, 0.2):
+        st = crack_setup("compression", compression_refinement(40, r), tip_refinement=r)
+        assert abs(st.mdg.fracture.num_cells - 40) <= 1, r
+
+
+def test_default_tip_refinement_meets_one_percent_at_80_fracture_cells():
+    """Issue 18's target with the library's default refinement ([mesh] tip_refinement = 0.5), at
+    equal fracture-cell count (the graded mesh's own 80 cells, a/h = 32): measured 0.793 % (tips
+    excluded; 1.126 % included), 0.864 % at most over the 5 crack positions (OFFSETS), order 1.15
+    from 40 cells (1.758 %; docs/verification.md). The 1 % bound is the target itself, 21 % above
+    the measurement (the positions scatter by 9 %); a regression of the grading (off: 1.236 %)
+    fails it, as does an order below 1 from 40 cells (which the first-order tip error gives)."""
+    assert Mesh().tip_refinement == 0.5
+    r40, r80 = (solve_compression_crack(compression_refinement(n)) for n in (40, 80))
+    assert (r40["fracture_cells"], r80["fracture_cells"]) == (40, 80)
+    for r in (r40, r80):
+        assert r["converged"] and np.all(r["states"][np.abs(r["s"]) < 0.9] == 2)  # slipping
+    assert r80["error"] <= 0.01 and r80["error_tips"] < 0.013
+    assert np.log(r40["error"] / r80["error"]) / np.log(2) > 1.0
+    h = 1.0 / compression_refinement(80)
+    tip = np.abs(r80["s"]) > 0.95
+    assert r80["lengths"][tip].max() < 0.65 * h  # the tip cells are graded to 0.5 h
+    assert np.abs((r80["a_eff"] - 1.0) / h - 0.150) < 0.03  # measured (a_eff - a)/h = +0.150 (0.33 ungraded)
+
+
 @pytest.mark.slow
-def test_slip_convergence_default_refinement():
-    """The library's default (no tip grading), a/h = 40, 80 (80 / 160 fracture cells): measured
-    1.236 % / 0.554 %, order 1.16 (1.07 from a/h = 20); a/h = 160 is in docs/verification.md."""
+def test_slip_convergence_default_refinement_to_320_cells():
+    """The default ladder at 80 / 160 / 320 fracture cells (a/h = 32, 64, 128): measured 0.793 /
+    0.375 / 0.180 % (tips excluded; 1.126 / 0.585 / 0.298 % included), order 1.07 from 80 to 320
+    (pairs 1.08, 1.06; tips included 0.96); ~3 min, 4.8 GB peak resident at 320 cells."""
+    errs = [solve_compression_crack(compression_refinement(n)) for n in (80, 160, 320)]
+    assert [r["fracture_cells"] for r in errs] == [80, 160, 320]
+    e = [r["error"] for r in errs]
+    assert e[0] <= 0.01 and e[1] < 0.0045 and e[2] < 0.0022
+    assert np.log(e[0] / e[2]) / np.log(4) >= 1.0
+
+
+@pytest.mark.slow
+def test_slip_convergence_without_grading():
+    """No tip grading (tip_refinement = 1, the default before issue 18), a/h = 40, 80 (80 / 160
+    fracture cells): measured 1.236 % / 0.554 %, order 1.16 (1.07 from a/h = 20); a/h = 160 is in
+    docs/verification.md."""
     errs = [solve_compression_crack(k, tip_refinement=1.0)["error"] for k in (40, 80)]
     assert errs[0] < 0.014 and errs[1] < 0.0065
     assert np.log(errs[0] / errs[1]) / np.log(2) > 1.0

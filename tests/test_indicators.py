@@ -209,4 +209,164 @@ def test_flow_indicator_at_hydrostatic_rest(tmp_path):
     assert init.converged and model.operators["flow"].gravity_form == "potential"
     ind = error_indicators(model, init.reference)
     assert np.sqrt(np.sum(ind["flow"] ** 2)) < 1e-10
+    assert ind["fracture_flow"].shape == (model.mdg.fracture.num_cells,)
+    assert np.sqrt(np.sum(ind["fracture_flow"] ** 2)) < 1e-10  # the fractures at rest too
     assert np.sqrt(np.sum(ind["mechanics"] ** 2)) > 1e-4  # the lithostatic gradient: h |grad sigma| (see Limits)
+
+
+def _network_t(n: int, T: float = 2.0, f_h: float = 3.0, f_v: float = 5.0):
+    """A 'T' network on the unit square: a through-going horizontal fracture (y = 1/2, potential 0
+    at both ends) and a vertical branch from the junction to a tip at y = 7/8, sources f_h, f_v per
+    length, transmissivity T. Exact: theta_v = A - f_v (y - 7/8)^2 / (2T) on the branch (no flow
+    at the tip), theta_h = f_h x (1 - x) / (2T) + Q min(x, 1 - x) / (2T) on the through fracture,
+    with Q = f_v 3/8 the branch's outflow at the junction and A from continuity there. Returns the
+    fracture grid, its geometry, the TPFA solution and the exact gradient / flux."""
+    from lattice import lattice_mesh
+    from refstate_dfm.discretization import fracture_flow as ff
+    from refstate_dfm.grids.mdgrid import build_mdgrid
+
+    h = n // 2
+    mdg = build_mdgrid(lattice_mesh([(0, h, n, h), (h, h, h, 7 * n // 8)], n), (0.0, 0.0, 1.0, 1.0))
+    fr = mdg.fracture
+    geom = ff.fracture_flow_geometry(fr, fr.on_boundary)
+    vertical = np.abs(fr.cell_centers[:, 0] - 0.5) < 1e-12
+    src = np.where(vertical, f_v, f_h) * fr.cell_volumes
+    ncell = fr.num_cells
+    columns = np.column_stack([geom.divergence @ ff.face_fluxes(geom, T, e) for e in np.eye(ncell)])
+    theta = np.linalg.solve(columns, src)  # the cell balances: net outflow = source (linear in theta)
+    flux = ff.face_fluxes(geom, T, theta)
+    Q, tip = f_v * 3.0 / 8.0, 7.0 / 8.0
+    A = f_h * 0.25 / (2 * T) + Q * 0.5 / (2 * T) + f_v * (0.5 - tip) ** 2 / (2 * T)
+
+    def grad(p):  # exact d theta / dx, d theta / dy at points p of each cell (cell order)
+        on_v = vertical
+        gx = f_h * (1 - 2 * p[:, 0]) / (2 * T) + np.where(p[:, 0] < 0.5, Q, -Q) / (2 * T)
+        gy = -f_v * (p[:, 1] - tip) / T
+        return np.where(on_v[:, None], np.column_stack([0 * gy, gy]), np.column_stack([gx, 0 * gx]))
+
+    assert A > 0
+    return fr, geom, theta, flux, grad, T
+
+
+def _true_fracture_error(fr, geom, theta, flux, grad, T) -> float:
+    """sqrt(||T^{1/2} d(theta - s_h)||^2 + ||T^{-1/2}(u - sigma_h)||^2) along the network, by
+    Simpson's rule (exact: the integrands are quadratic), with the same s_h and sigma_h as the
+    indicator (rebuilt here from the definitions)."""
+    nc = fr.num_cells
+    fe, pair = geom.face_ends, np.arange(geom.num_pairs)
+    out = np.bincount(fe[:, 0], flux, 2 * nc) - np.bincount(fe[pair, 1], flux[pair], 2 * nc)
+    s0, s1 = -out[0::2], out[1::2]
+    a, b = fr.nodes[fr.cell_nodes[:, 0]], fr.nodes[fr.cell_nodes[:, 1]]
+    L = fr.cell_volumes
+    t = (b - a) / L[:, None]
+    # s_h node values: the indicator's construction (local potentials averaged, Dirichlet 0)
+    sc = L / 2
+    loc = lambda s: theta - (s0 * (s - sc) + (s1 - s0) * (s**2 - sc**2) / (2 * L)) / T  # noqa: E731
+    ends = np.column_stack([loc(0 * L), loc(L)]).ravel()
+    node = fr.cell_nodes.ravel()
+    sh = np.bincount(node, ends, fr.nodes.shape[0]) / np.maximum(np.bincount(node, minlength=fr.nodes.shape[0]), 1)
+    sh[fr.on_boundary] = 0.0
+    g_h = (sh[fr.cell_nodes[:, 1]] - sh[fr.cell_nodes[:, 0]]) / L
+    tot = 0.0
+    for w, xi in ((1 / 6, 0.0), (4 / 6, 0.5), (1 / 6, 1.0)):
+        p = a + xi * (b - a) + 1e-13 * t * (0.5 - xi)  # inside the cell: the side of x = 1/2 at the junction
+        ge = np.sum(grad(p) * t, axis=1)
+        sig = s0 + xi * (s1 - s0)
+        tot += np.sum(w * L * (T * (ge - g_h) ** 2 + (-T * ge - sig) ** 2 / T))
+    return float(np.sqrt(tot))
+
+
+def test_fracture_flow_indicator_hypercircle_identity_on_a_network():
+    """The 1D estimator on a 'T' with a tip, a junction and Dirichlet ends: the fluxes are
+    conservative at the junction and the sources cell-wise constant, so eta^2 equals the
+    reconstruction's energy error exactly (Prager–Synge; equal transmissivities at the junction
+    make the t_e-weighted node average the plain one used by the reference). The TPFA fluxes are
+    exact here (linear fluxes), so the estimate is the error of the P1 potential of a quadratic
+    solution: first order (measured 0.111 / 0.0550 / 0.0274 / 0.0137 at n = 8 / 16 / 32 / 64,
+    effectivity 1 - 1e-11)."""
+    from refstate_dfm.indicators import fracture_flow_indicator
+
+    est = []
+    for n in (8, 16, 32):
+        fr, geom, theta, flux, grad, T = _network_t(n)
+        eta = fracture_flow_indicator(fr, geom, flux, theta, T, dirichlet_potential=np.zeros(geom.num_faces
+                                                                                              - geom.num_pairs))
+        true = _true_fracture_error(fr, geom, theta, flux, grad, T)
+        assert abs(np.sqrt(np.sum(eta**2)) / true - 1.0) < 1e-10, (n, np.sqrt(np.sum(eta**2)), true)
+        est.append(np.sqrt(np.sum(eta**2)))
+    est = np.array(est)
+    assert np.all(np.abs(np.log2(est[:-1] / est[1:]) - 1.0) < 0.05), est
+
+
+def test_fracture_flow_indicator_vanishes_for_a_linear_potential():
+    """A linear potential along one through-going fracture with Dirichlet data at its ends: TPFA
+    is exact, the reconstruction reproduces it, the indicator is round-off."""
+    from lattice import lattice_mesh
+    from refstate_dfm.discretization import fracture_flow as ff
+    from refstate_dfm.grids.mdgrid import build_mdgrid
+    from refstate_dfm.indicators import fracture_flow_indicator
+
+    mdg = build_mdgrid(lattice_mesh([(0, 4, 8, 4)], 8), (0.0, 0.0, 1.0, 1.0))
+    fr = mdg.fracture
+    geom = ff.fracture_flow_geometry(fr, fr.on_boundary)
+    theta = 2.0 - 3.0 * fr.cell_centers[:, 0]
+    pd = 2.0 - 3.0 * fr.nodes[geom.dirichlet_nodes, 0]
+    flux = ff.face_fluxes(geom, 0.5, theta, boundary_pressure=pd)
+    eta = fracture_flow_indicator(fr, geom, flux, theta, 0.5, dirichlet_potential=pd[geom.dirichlet_index])
+    assert eta.max() < 1e-13 and np.abs(flux).max() > 1.0
+
+
+@pytest.mark.parametrize("segments, linear", [("[[0.0, 1.0, 10.0, 1.0]]", True), ("[[2.0, 0.7, 8.0, 1.3]]", False)])
+def test_fracture_flow_indicator_of_a_model_state(tmp_path, segments, linear):
+    """The model's fracture-flow indicator (potentials, Dirichlet data and fluxes from the flow
+    effect): one through-going fracture between two pressures in an impermeable matrix carries a
+    linear potential, which TPFA and the reconstruction reproduce (round-off); an immersed
+    fracture in a permeable matrix exchanges fluid along its length and has tips, so its potential
+    is curved: a positive estimate that halving h lowers (measured 0.0528 -> 0.0295, order 0.84;
+    the bound asks for order > 0.5, what a tip singularity leaves of first order)."""
+    from refstate_dfm.model import build
+    from refstate_dfm.scene import load_scene
+    from scenes import channel
+
+    est = []
+    for h in ((0.5, 0.25) if not linear else (0.5,)):
+        p = tmp_path / f"channel_{h}.toml"
+        text = channel(segments).replace("h_fracture = 0.5", f"h_fracture = {h}")
+        if not linear:
+            text = text.replace("[rock]\npermeability = 1e-24", "[rock]\npermeability = 1e-14").replace(
+                "normal_permeability = 1e-24", "normal_permeability = 1e-10")
+        p.write_text(text)
+        model = build(load_scene(p))
+        init = model.initialize()
+        assert init.converged
+        ind = error_indicators(model, init.reference)
+        assert ind["fracture_flow"].shape == (model.mdg.fracture.num_cells,)
+        assert np.all(np.isfinite(ind["fracture_flow"]))
+        est.append(float(np.sqrt(np.sum(ind["fracture_flow"] ** 2))))
+    if linear:
+        assert est[0] < 1e-10, est
+    else:
+        print("fracture-flow estimates at h = 0.5, 0.25:", est)
+        assert est[0] > 1e-3 and est[1] < 0.7 * est[0], est
+
+
+def test_run_summary_has_the_indicators_of_the_final_state(tmp_path, capsys):
+    """``refstate-dfm run``: X0 of the basin is at hydrostatic rest (flow indicators at
+    round-off); after a day of injection into a fracture the summary's ``run.error_indicators``
+    show the flow error the injection made, in the matrix and in the fractures, and the VTU
+    fields stay those of X0."""
+    import json
+
+    from refstate_dfm import cli
+    from scenes import basin
+
+    p = tmp_path / "basin.toml"
+    p.write_text(basin("[simulation]\nend_time = 86400.0\ntime_step = 86400.0\n"
+                       "[simulation.injection]\npoint = [50.0, -3050.0]\nrate = 1.0e-3\nlength = 8.0\n"))
+    assert cli.main(["run", str(p), "--json"]) == 0
+    s = json.loads(capsys.readouterr().out)
+    x0, after = s["error_indicators"], s["run"]["error_indicators"]
+    assert {"flow", "fracture_flow", "mechanics", "fracture_mechanics"} <= set(after)
+    assert x0["fracture_flow"]["estimate"] < 1e-8 and x0["flow"]["estimate"] < 1e-8
+    assert after["fracture_flow"]["estimate"] > 1e-3 and after["flow"]["estimate"] > 1e-3
+    assert after["fracture_flow"]["cells"] == s["mesh"]["fracture_cells"]

@@ -210,6 +210,34 @@ def test_intersection_refinement_refines_only_at_intersections():
     assert lf[tips < 0.05].min() > 0.6 * 0.04
 
 
+@pytest.mark.slow  # a CPU-time ratio: kept out of the default run (timings flake on shared machines)
+def test_graded_meshing_costs_about_its_cell_count():
+    """gmsh's 1D meshing integrates 1/size along every curve to Mesh.LcIntegrationPrecision; at
+    gmsh's 1e-9 the kinks of the graded size made it dominate (docs/accuracy_cost.md). 40 random
+    fractures (80 tips, 15 intersections), h_fracture 1, grading 0.05 at both (1.7x the cells):
+    measured CPU per cell 1.5x the ungraded mesh's at the mesher's 1e-3, 6.8x at 1e-9; the bound
+    3 separates the two with a factor 2 on either side."""
+    rng = np.random.default_rng(3)
+    c, ang, half = rng.uniform(10, 90, (40, 2)), rng.uniform(0, np.pi, 40), rng.uniform(2.5, 15, 40)
+    d = half[:, None] * np.column_stack([np.cos(ang), np.sin(ang)])
+    box = (0.0, 0.0, 100.0, 100.0)
+    net, _ = clean_network(np.clip(np.column_stack([c - d, c + d]), 0.5, 99.5), box, 1e-2)
+
+    def cpu(**kw):
+        best, mesh = np.inf, None
+        for _ in range(2):
+            t0 = time.process_time()
+            mesh = mesh_network(net, box, 1.0, 10.0, **kw)
+            best = min(best, time.process_time() - t0)
+        return best, mesh
+
+    t_plain, plain = cpu()
+    t_graded, graded = cpu(tip_refinement=0.05, intersection_refinement=0.05)
+    cells = graded.num_triangles / plain.num_triangles
+    assert 1.4 < cells < 2.1  # measured 1.71
+    assert t_graded / t_plain < 3.0 * cells
+
+
 def test_size_at_is_combined_by_min_and_deterministic():
     calls = []
 
@@ -239,13 +267,16 @@ def test_build_grid_passes_size_at_and_the_scene_refinement():
     sc = scene_from_dict({"domain": {"box": [0.0, 0.0, 10.0, 10.0]},
                           "fractures": {"segments": [[2.0, 5.0, 8.0, 5.0]]},
                           "mesh": {"h_fracture": 0.5, "h_far": 2.0}})
-    plain, _ = build_grid(sc)
+    plain, _ = build_grid(sc.replace(**{"mesh.tip_refinement": 1.0}))
+    default, _ = build_grid(sc)
     fine, _ = build_grid(sc, size_at=lambda p: np.where(p[:, 1] > 8.0, 0.3, 10.0))
     tips, _ = build_grid(sc.replace(**{"mesh.tip_refinement": 0.1}))
     c = fine.matrix.cell_centers[:, 1]
     assert np.sum(c > 8.5) > 4 * np.sum(plain.matrix.cell_centers[:, 1] > 8.5)
-    assert tips.fracture.num_cells > plain.fracture.num_cells
+    assert tips.fracture.num_cells > default.fracture.num_cells > plain.fracture.num_cells
     assert tips.fracture.cell_volumes.min() < 0.3 * plain.fracture.cell_volumes.min()
+    # the [mesh] default grades the tips to 0.5 h_fracture (R = 0.25 * 6 m: h^2/R = 0.33 h is capped)
+    assert default.fracture.cell_volumes.min() == pytest.approx(0.5 * plain.fracture.cell_volumes.min(), rel=0.2)
 
 
 def test_verify_accepts_good_mesh():

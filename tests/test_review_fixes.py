@@ -76,13 +76,15 @@ def test_lowering_friction_after_equilibrium_converges(tmp_path) -> None:
     drop only drainage is left (slip dilates, the fracture pressure drops and drains over the
     pseudo steps); the pseudo step grows past the scene's (``initialization.drainage_growth``)
     and the equilibrium is reached in <= 10 iterations (before: 20 iterations, not converged),
-    with |t_t| <= 0.4 |t_n| on every contact cell and at rest in a forward run."""
+    with |t_t| <= 0.4 |t_n| on every contact cell and at rest in a forward run. Measured on the
+    ungraded mesh (10 iterations); with the tip grading of the [mesh] default (0.5) it converges
+    in 12."""
     import refstate_dfm as rd
     from refstate_dfm.equations.contact_conditions import check_contact_conditions
     from refstate_dfm.initialization.fixed_point import parameters_at
 
     scene = rd.load_scene(Path(__file__).resolve().parents[1] / "examples" / "scenes" / "salt_cove.toml",
-                          overrides={"mesh.h_fracture": 4.0, "mesh.h_far": 60.0})
+                          overrides={"mesh.h_fracture": 4.0, "mesh.h_far": 60.0, "mesh.tip_refinement": 1.0})
     model = build(scene)
     schedule = {"fracture.friction": (0.6, 0.6, 0.6, 0.4)}
     init = model.initialize(schedule=schedule)

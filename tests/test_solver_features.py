@@ -259,8 +259,11 @@ def test_naive_load_ramping_rescues_a_large_instantaneous_load() -> None:
     iterations: its first (decoupled) step fails at the full load (no cuts: newton_failed,
     'cycling' by the guard); with cutting, the load (boundary data, body force and the held
     pressure) is ramped over decoupled steps (measured: 1 cut, load 0.5 then 1.0, 3 Newton
-    iterations each), then the coupled step finds equilibrium with 0 iterations."""
-    m = build(_scene("stress = [0.0, 0.0, 2.0e8]\n[solver]\nmax_newton_iterations = 4"))
+    iterations each), then the coupled step finds equilibrium with 0 iterations. Measured on the
+    ungraded mesh (186 cells): with the tip grading of the [mesh] default (0.5, 198 cells) the
+    ramped steps cycle at a tip cell within the budget of 4 even at load 1/64."""
+    m = build(_scene("stress = [0.0, 0.0, 2.0e8]\n[solver]\nmax_newton_iterations = 4")
+              .replace(**{"mesh.tip_refinement": 1.0}))
     off = m.initialize(method="naive", max_step_cuts=0)
     assert not off.converged and "newton_failed" in off.stop_reason
     on = m.initialize(method="naive")

@@ -15,8 +15,10 @@ Indicators (``docs/error_indicators.md``; all vectorized over cells and faces):
   the effectivity is 1 up to the data oscillation of a non-constant source. Limits: the
   residual (oscillation) term ``h_K / pi ||f - div sigma_h||_K`` is not added (the FV balance
   makes it the source oscillation only; with storage and coupling terms it is left out), the
-  density factor of the potential gravity form is taken per cell, and fracture flow has no
-  indicator yet.
+  density factor of the potential gravity form is taken per cell.
+* **fracture flow** (:func:`fracture_flow_indicator`): the same estimator along the 1D network
+  (TPFA node-pair fluxes linear along each cell, local potentials averaged at the nodes), with
+  the interface fluxes as given sources.
 * **mechanics** (:func:`stress_jump_indicator`): the residual (traction-jump) estimator of the
   cell-wise constant MPSA stress ``sigma_h`` (Babuška–Rheinboldt / Verfürth type):
   ``eta_K^2 = sum_{f interior} 1/2 h_f |f| |[sigma_h] n_f|^2 + sum_{f Neumann} h_f |f|
@@ -31,7 +33,7 @@ Indicators (``docs/error_indicators.md``; all vectorized over cells and faces):
   the mesh with every size halved, projected to the coarse cells (nearest fine cell centres
   averaged per coarse cell). Expensive (a second solve on ~4x the cells).
 
-:func:`error_indicators` computes the first two from a :class:`~refstate_dfm.model.Model` state;
+:func:`error_indicators` computes the first three from a :class:`~refstate_dfm.model.Model` state;
 :func:`adapt` solves, derives a size field ``h_new = h_old (zeta* / zeta_K)^(1/order)`` from the
 error density ``zeta_K = eta_K / sqrt|K|`` (equidistribution of the target ``E`` over the area),
 bounded in ``[h_fracture / 8, h_far]`` and gradient-limited, remeshes once and re-initializes.
@@ -52,7 +54,8 @@ from .grids.grid import Grid
 __all__ = ["flow_indicator", "stress_jump_indicator", "error_indicators", "indicator_summary", "SizeField",
            "size_field", "adapt", "AdaptResult", "two_level", "sneddon_stress", "crack_run",
            "flow_manufactured_run", "cell_size", "crack_adapt", "combined_matrix_indicator", "potential_nodes",
-           "rt0_flux", "flux_norm", "wall_traction_from_contact", "compression_stress"]
+           "rt0_flux", "flux_norm", "wall_traction_from_contact", "compression_stress",
+           "fracture_flow_indicator", "fracture_flux_norm"]
 
 # 7-point degree-5 rule on the reference triangle (Dunavant): barycentric points and weights
 _A1, _B1 = 0.059715871789770, 0.470142064105115
@@ -208,6 +211,65 @@ def flux_norm(g: Grid, flux: np.ndarray, permeability) -> float:
     return float(np.sqrt(np.sum(g.cell_volumes / 3.0 * np.sum(sig**2, axis=(1, 2)) / K)))
 
 
+def fracture_flow_indicator(fracture, geom, flux: np.ndarray, potential: np.ndarray, transmissivity, *,
+                            dirichlet_potential: np.ndarray | None = None) -> np.ndarray:
+    """Diffusive-flux indicator of the fracture TPFA flow per fracture cell (the 1D form of
+    :func:`flow_indicator`): ``|| T^{1/2} ds_h/ds + T^{-1/2} sigma_h ||_c``.
+
+    ``sigma_h`` is linear along each cell between its end fluxes (the outflows of its ends
+    through the node-pair and Dirichlet faces of ``geom``, a
+    :class:`~refstate_dfm.discretization.fracture_flow.FractureFlowGeometry`), so its derivative is
+    the cell balance; the local potential ``p~_c`` solves ``-T_c dp~/ds = sigma_h`` with
+    ``p~_c(x_c) = potential_c``; ``s_h`` is P1 along the network with the node values averaged
+    over the ends meeting at a node (weights t_e = T_c / d_e; tips take their one end; Dirichlet
+    nodes the data ``dirichlet_potential`` per Dirichlet face). With an equilibrated ``sigma_h``
+    the node-pair fluxes conserve mass at every intersection, so the hypercircle identity of the
+    matrix estimator holds on the network: ``eta^2 = ||T^{1/2} d(p - s_h)||^2 + ||T^{-1/2}(u -
+    sigma_h)||^2`` for a cell-wise constant source. Simpson's rule is exact (quadratic integrand).
+    """
+    nc = fracture.num_cells
+    T = np.broadcast_to(np.asarray(transmissivity, dtype=float), (nc,))
+    F = np.asarray(flux, dtype=float)
+    fe = geom.face_ends
+    pair = np.arange(geom.num_pairs)
+    out = np.bincount(fe[:, 0], F, 2 * nc) - np.bincount(fe[pair, 1], F[pair], 2 * nc)  # outflow per end
+    d = geom.half_distance.reshape(nc, 2)
+    L, sc = d.sum(axis=1), d[:, 0]
+    s0, s1 = -out[0::2], out[1::2]  # sigma_h at end 0 and end 1, along end 0 -> end 1
+
+    def local(s: np.ndarray) -> np.ndarray:  # p~_c(s), s measured from end 0
+        return potential - (s0 * (s - sc) + (s1 - s0) * (s**2 - sc**2) / (2.0 * L)) / T
+
+    ends = np.column_stack([local(np.zeros(nc)), local(L)]).ravel()
+    w = np.repeat(T, 2) / geom.half_distance
+    node = geom.node_of_end
+    nn = fracture.nodes.shape[0]
+    den = np.bincount(node, w, nn)
+    sh = np.bincount(node, w * ends, nn) / np.where(den > 0, den, 1.0)
+    if dirichlet_potential is not None and geom.num_faces > geom.num_pairs:
+        dn = geom.dirichlet_nodes[geom.dirichlet_index]
+        cnt = np.bincount(dn, minlength=nn)
+        val = np.bincount(dn, np.asarray(dirichlet_potential, dtype=float), nn)
+        hit = cnt > 0
+        sh[hit] = val[hit] / cnt[hit]
+    grad = (sh[fracture.cell_nodes[:, 1]] - sh[fracture.cell_nodes[:, 0]]) / L
+    r0, rm, r1 = (T * grad + s0), (T * grad + 0.5 * (s0 + s1)), (T * grad + s1)
+    return np.sqrt(L / 6.0 * (r0**2 + 4.0 * rm**2 + r1**2) / T)
+
+
+def fracture_flux_norm(fracture, geom, flux: np.ndarray, transmissivity, factor=1.0) -> float:
+    """||T^{-1/2} factor sigma_h|| over the network (the scale of the relative fracture-flow
+    indicator; ``factor`` per cell, e.g. the density from a potential flux to a volumetric one)."""
+    nc = fracture.num_cells
+    T = np.broadcast_to(np.asarray(transmissivity, dtype=float), (nc,))
+    F = np.asarray(flux, dtype=float)
+    fe, pair = geom.face_ends, np.arange(geom.num_pairs)
+    out = np.bincount(fe[:, 0], F, 2 * nc) - np.bincount(fe[pair, 1], F[pair], 2 * nc)
+    s0, s1 = -out[0::2], out[1::2]
+    L = geom.half_distance.reshape(nc, 2).sum(axis=1)
+    return float(np.sqrt(np.sum(L / 3.0 * (s0**2 + s0 * s1 + s1**2) / T * np.asarray(factor, dtype=float)**2)))
+
+
 # ---------------------------------------------------------------------------- model
 def error_indicators(model, ref, dx: np.ndarray | None = None, *, relative: bool = True) -> dict[str, np.ndarray]:
     """Per-cell indicators of a model state X0 + dX: ``mechanics`` (matrix cells),
@@ -272,7 +334,28 @@ def error_indicators(model, ref, dx: np.ndarray | None = None, *, relative: bool
                         1e-6 * model.params.t_char / diam * float(np.sqrt(np.sum(vol * K))))
             ef = ef / max(flux_norm(g, q, K), floor)
         out["flow"] = ef
+        if model.has_fractures:
+            out["fracture_flow"] = _fracture_flow(model, ref, dx, relative)
     return out
+
+
+def _fracture_flow(model, ref, dx, relative: bool) -> np.ndarray:
+    """The fracture-flow indicator of the state, in the units of ||T^{-1/2} q|| (q the volumetric
+    flux per unit mobility); relative: divided by that norm of the fracture flux, floored like
+    the matrix flow's (the buoyancy flux and a 1e-6 t_char drop across the domain)."""
+    fr, geom = model.mdg.fracture, model.operators["flow"].fracture
+    st = model.fracture_potential_flux(ref, dx)
+    T, rho = st["transmissivity"], st["density"]
+    eta = fracture_flow_indicator(fr, geom, st["flux"], st["potential"], T,
+                                  dirichlet_potential=st["dirichlet_potential"]) * rho
+    if not relative:
+        return eta
+    x0, y0, x1, y1 = model.mdg.box
+    length = fr.cell_volumes
+    gnorm = float(np.linalg.norm(model.operators["flow"].gravity))
+    floor = max(float(np.sqrt(np.sum(length * T * rho**2))) * gnorm,
+                1e-6 * model.params.t_char / float(np.hypot(x1 - x0, y1 - y0)) * float(np.sqrt(np.sum(length * T))))
+    return eta / max(fracture_flux_norm(fr, geom, st["flux"], T, rho), floor)
 
 
 def indicator_summary(ind: dict[str, np.ndarray]) -> dict[str, dict[str, float]]:
@@ -535,68 +618,33 @@ def compression_stress(x: np.ndarray, y: np.ndarray) -> np.ndarray:
 
 def crack_run(refinement: float, angle_deg: float = 0.0, offset=(0.0, 0.0), *,
               size_at: Callable[[np.ndarray], np.ndarray] | None = None, case: str = "sneddon") -> dict:
-    """Sneddon's crack as in :func:`refstate_dfm.verification.problems.solve_crack` (same box,
-    sizes, exact far field, contact on), optionally with an extra size field ``size_at``; the
-    mechanics indicators, the exact stress error ``||sigma - sigma_h||_L2`` (7-point rule), the
-    relative opening error away from the tips, and the grid.
+    """Sneddon's crack as in :func:`refstate_dfm.verification.problems.solve_crack` (the same
+    setup, :func:`~refstate_dfm.verification.problems.crack_setup`: box, sizes, exact far field,
+    contact on), optionally with an extra size field ``size_at``; the mechanics indicators, the
+    exact stress error ``||sigma - sigma_h||_L2`` (7-point rule), the relative opening error away
+    from the tips, and the grid.
 
     ``case="compression"``: the inclined crack under compression of
     :func:`~refstate_dfm.verification.problems.solve_compression_crack` (20 deg to the load,
-    friction tan 30 deg, no fluid; ``angle_deg`` ignored; the same sizes as Sneddon's here, no tip
-    refinement); the errors are then the slip (``opening_error`` holds it, tips excluded) and the
+    friction tan 30 deg, no fluid; ``angle_deg`` ignored; no tip refinement here, whatever the
+    ``[mesh]`` default); the errors are then the slip (``opening_error`` holds it, tips excluded) and the
     contact traction ``traction_error`` = ||t_char lambda - t|| / ||t|| over the cells away from
     the tips (exact: ``t_n = sigma_n``, ``t_t = sign(tau) mu |sigma_n|``)."""
-    from .discretization.stiffness import isotropic_stiffness
-    from .equations.contact_mechanics import ContactMechanics, ContactParameters, default_contact_constant
-    from .equations.mechanics import build_mechanics_operators, mechanics_bc
-    from .geometry.cleanup import clean_network
-    from .geometry.mesher import mesh_network
-    from .grids.mdgrid import FRACTURE_WALL, build_mdgrid
-    from .verification.analytic import (
-        COMPRESSION,
-        LAM,
-        MU,
-        P0,
-        A,
-        E,
-        compression_displacement,
-        compression_frame,
-        compression_slip,
-        sneddon_displacement,
-        sneddon_opening,
-    )
-    from .verification.problems import BOX, HALF_WIDTH, T_CHAR, TIP_EXCLUSION
+    from .verification.analytic import COMPRESSION, A, compression_frame, compression_slip, sneddon_opening
+    from .verification.problems import CRACK_CASES, T_CHAR, TIP_EXCLUSION, crack_setup
 
-    if case not in ("sneddon", "compression"):
+    if case not in CRACK_CASES:
         raise ValueError(f"case {case!r} is not 'sneddon' or 'compression'")
     compression = case == "compression"
     t0 = time.perf_counter()
-    h = A / refinement
-    if compression:
-        t, _, sigma_n, tau = compression_frame()
-        angle = float(np.arctan2(t[1], t[0]))
-    else:
-        angle = np.deg2rad(angle_deg)
-        t = np.array([np.cos(angle), np.sin(angle)])
-    centre = np.asarray(offset, dtype=float)
-    net, _ = clean_network(np.r_[centre - A * t, centre + A * t][None, :], BOX, 1e-6)
-    mdg = build_mdgrid(mesh_network(net, BOX, h, 20.0 * h, quiet=True, size_gradient=2.5 * h / A,
-                                    size_at=size_at), BOX)
+    st = crack_setup(case, refinement, angle_deg, offset, tip_refinement=1.0, size_at=size_at)
+    _, _, sigma_n, tau = compression_frame()
+    angle = np.deg2rad(angle_deg)
+    mdg, ops, cm, centre, s, values, p_f = st.mdg, st.ops, st.cm, st.centre, st.s, st.values, st.p_f
     g, fr = mdg.matrix, mdg.fracture
-    bc = mechanics_bc(mdg, {side: "fixed" for side in ("left", "right", "bottom", "top")})
-    ops = build_mechanics_operators(mdg, isotropic_stiffness(MU, LAM, g.num_cells), bc)
-    cm = ContactMechanics(ops, ContactParameters(friction=COMPRESSION["friction"] if compression else 0.6,
-                                                 t_char=T_CHAR,
-                                                 c=default_contact_constant(E, 2.0 * HALF_WIDTH, T_CHAR)))
-    values = np.zeros((g.num_faces, 2))
-    outer = (mdg.face_side >= 0) & (mdg.face_side < FRACTURE_WALL)
-    xf = g.face_centers[outer] - centre
-    values[outer] = (compression_displacement(xf[:, 0], xf[:, 1]) if compression
-                     else sneddon_displacement(xf[:, 0], xf[:, 1], angle))
-    p_f = None if compression else np.full(fr.num_cells, P0)
-    res = cm.solve_step(cm.zeros(), cm.zeros(), values.ravel(), p_f=p_f)
+    res = cm.solve_step(cm.zeros(), cm.zeros(), values, p_f=p_f)
     sp = cm.split(res.x)
-    face = ops.mortar_to_faces @ sp["u_m"] + values.ravel()
+    face = ops.mortar_to_faces @ sp["u_m"] + values
     stress = (ops.disc.stress_cell @ sp["u"] + ops.disc.stress_cell_bound @ face).reshape(-1, 3)
     wall = wall_traction_from_contact(mdg, sp.get("lambda"), T_CHAR, p_f)
     em, ew = stress_jump_indicator(g, stress, wall_faces=mdg.interface.matrix_face, wall_traction=wall)
@@ -607,7 +655,6 @@ def crack_run(refinement: float, angle_deg: float = 0.0, offset=(0.0, 0.0), *,
     err2 = g.cell_volumes * np.einsum("q,cq->c", _W7, _frob2(exact - stress[:, None, :]))
     norm = float(np.sqrt(np.sum(g.cell_volumes * np.einsum("q,cq->c", _W7, _frob2(exact)))))
     jump = (ops.jump @ sp["u_m"]).reshape(-1, 2)
-    s = (fr.cell_centers - centre) @ t
     inner = np.abs(s) < (1.0 - TIP_EXCLUSION) * A
     w = fr.cell_volumes[inner]
     traction_error = None

@@ -255,8 +255,10 @@ class Mesh:
     h_far: float = _spec(30.0, _number(gt=0), "m")
     preset: str = _spec("none", _choice("none", "fast", "balanced", "accurate"))
     #: graded refinement: element size at fracture tips / intersections as a fraction of
-    #: h_fracture (1 = none), graded back to h_fracture at 0.25 per unit distance (geometry.mesher)
-    tip_refinement: float = _spec(1.0, _number(gt=0, le=1), "-")
+    #: h_fracture (1 = none), graded back radically, h_fracture sqrt(d/R) (geometry.mesher). Tips:
+    #: 0.5 by default (compression crack: 0.79 % slip error at 80 fracture cells, order 1.07 to
+    #: 320; Salt Cove at 1 m: +6 % cells; docs/verification.md); intersections: off
+    tip_refinement: float = _spec(0.5, _number(gt=0, le=1), "-")
     intersection_refinement: float = _spec(1.0, _number(gt=0, le=1), "-")
 
 
@@ -610,13 +612,15 @@ class Solver:
 
     newton_tolerance: float = _spec(1e-10, _number(gt=0), "-")
     max_newton_iterations: int = _spec(50, _integer(ge=1))
-    #: "auto": pardiso/SuperLU below 10^6 unknowns, "iterative" from there on (solvers/factory.py,
-    #: docs/iterative_solvers.md); "direct": SuperLU; "iterative": block-preconditioned GMRES
-    #: (pyamg); "petsc": the PETSc backend (petsc4py)
+    #: "auto": pardiso where it installs, else SuperLU, at every size (solvers/factory.py; the
+    #: iterative solver does not yet converge on Salt Cove, docs/iterative_solvers.md); "direct":
+    #: SuperLU; "iterative": block-preconditioned GMRES (pyamg); "petsc": the PETSc backend (petsc4py)
     linear_solver: str = _spec("auto", _choice("auto", "direct", "pardiso", "iterative", "petsc"))
     gmres_restart: int = _spec(40, _integer(ge=1))  # GMRES restart length (iterative)
-    #: relative GMRES tolerance |b - A x| <= tol |b|: the inexact-Newton forcing term (iterative)
-    gmres_tolerance: float = _spec(1e-8, _number(gt=0), "-")
+    #: relative GMRES tolerance |b - A x| <= tol |b|: the inexact-Newton forcing term (iterative);
+    #: 1e-10: at 1e-8 the semi-smooth Newton of Salt Cove took other active-set paths (4 -> 5 and
+    #: 5 -> 8 iterations at 6 m / 120 m and 2 m / 60 m, docs/iterative_solvers.md)
+    gmres_tolerance: float = _spec(1e-10, _number(gt=0), "-")
     gmres_max_iterations: int = _spec(400, _integer(ge=1))  # then the direct fallback or an error
     characteristic_traction: float = _spec(1.0e6, _number(gt=0), "Pa")
     contact_constant_scale: float = _spec(1.0, _number(gt=0), "-")

@@ -634,6 +634,33 @@ class Flow(Effect):
         src[c] = rate
         return replace(params, matrix_source=src), ("matrix", c)
 
+    def fracture_potential_flux(self, model, ev: Evaluation) -> dict[str, np.ndarray]:
+        """The fracture TPFA flux of the state ``ev`` as a potential flow, for the a-posteriori
+        indicators: ``flux`` per fracture face (pairs, then Dirichlet ends) ``T_ij (Phi_i - Phi_j)``
+        without density and mobility, ``potential`` per cell (``psi(p_f) - g.x_c`` in the potential
+        gravity form, ``p_f - rho_c g.x_c`` in the cell form), ``dirichlet_potential`` per Dirichlet
+        face (at its node), ``transmissivity`` a_hydr kappa_f (eq. (4b)) and ``density`` per cell (the
+        factor from ``flux`` to the volumetric flux of the potential form; ones in the cell form)."""
+        ops, fl = model.operators["flow"], model.fluid
+        geom, fr = ops.fracture, model.mdg.fracture
+        T = np.asarray(_val(self.transmissivity(ev)), dtype=float)
+        pf = ev.X["p_f"].val
+        pb = ops.fracture_values(model.fracture_bc)
+        temp = ev.quantity("fluid_temperature") if ev.has("fluid_temperature") else None
+        gv = np.asarray(ops.gravity, dtype=float).reshape(2)
+        rho = np.asarray(_val(fl.density(pf, _T(temp, "fracture"))), dtype=float) * np.ones(pf.size)
+        dface = np.arange(geom.num_pairs, geom.num_faces)
+        xn = fr.nodes[geom.dirichlet_nodes[geom.dirichlet_index]] @ gv
+        if ops.gravity_form == "potential":
+            psi, psib = np.asarray(_val(fl.potential(pf)), dtype=float), np.asarray(_val(fl.potential(pb)), dtype=float)
+            w = face_fluxes(geom, T, psi, gravity=gv, boundary_pressure=psib)
+            return {"flux": w, "potential": psi - fr.cell_centers @ gv, "transmissivity": T, "density": rho,
+                    "dirichlet_potential": psib[geom.dirichlet_index] - xn}
+        w = face_fluxes(geom, T, pf, gravity=gv, density=rho, boundary_pressure=pb)
+        rho_d = rho[geom.face_cells[dface, 0]]
+        return {"flux": w, "potential": pf - rho * (fr.cell_centers @ gv), "transmissivity": T,
+                "density": np.ones(pf.size), "dirichlet_potential": pb[geom.dirichlet_index] - rho_d * xn}
+
     def darcy_flux(self, model, ev: Evaluation) -> np.ndarray:
         """Matrix Darcy flux per face without the mobility 1/mu of the state ``ev`` (see
         ``Model.darcy_flux``), at the temperature an effect provides (rho(p, T) in the gravity part)."""

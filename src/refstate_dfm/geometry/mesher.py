@@ -16,9 +16,15 @@ point of degree 1 inside the box) to ``h_fracture * max(r, sqrt(d / R))`` for ``
 half-length of a straight crack); ``intersection_refinement`` does the same at intersections
 (network points of degree >= 3). The grading region is fixed in physical size (it does not
 shrink with ``h_fracture``), so the size next to the point falls like ``h_fracture^2 / R`` down
-to ``r * h_fracture``. gmsh fields (Threshold tangents of the sqrt, :func:`_grading_fields`),
-combined with the others by the Min field. ``size_at(points) -> sizes`` is a user size field
-(vectorized over an ``(n, 2)`` array, sizes in m), evaluated through
+to ``r * h_fracture``. gmsh fields (a MathEval of a point Distance field per factor-2 class of
+``R``, cut off at ``R``, :func:`_grading_fields`), combined with the others by the Min field. With
+grading on, ``Mesh.LcIntegrationPrecision`` (the relative accuracy of gmsh's adaptive integration
+of 1/size along the curves, default 1e-9) is 1e-3: at 1e-9 the kinks of the graded size made the
+1D meshing cost 5-100x the ungraded one (Salt Cove at 1 m: 5.0 s of 5.7 s with tip and
+intersection grading at 0.05; 0.33 s at 1e-3; docs/accuracy_cost.md). Without grading it stays
+gmsh's 1e-9 (the Salt Cove and crack meshes measured were the same bit for bit at 1e-3).
+``size_at(points) -> sizes`` is a user size field (vectorized over an ``(n, 2)`` array, sizes
+in m), evaluated through
 ``gmsh.model.mesh.setSizeCallback`` (deterministic: a pure function of the point), combined by
 min and clipped to ``[1e-6 * h_fracture, h_far]``.
 The mesh is read back from the API and checked by :func:`verify_mesh` before it is returned.
@@ -58,6 +64,9 @@ ALGORITHMS: dict[str, int] = {
 #: the radius of the graded refinement around a tip or intersection, as a fraction of the
 #: shortest network edge at that point
 GRADING_RADIUS = 0.25
+
+#: gmsh ``Mesh.LcIntegrationPrecision`` when graded refinement is on (module docstring)
+GRADED_INTEGRATION_PRECISION = 1e-3
 
 _ZERO_AREA = 1e-12  # a triangle is degenerate when 2*area < this * (longest edge)^2
 
@@ -436,7 +445,9 @@ def mesh_network(
     ``h_far`` far from them; in between the size grows by ``size_gradient`` per unit distance.
     ``tip_refinement`` / ``intersection_refinement`` (ratios in (0, 1], None or 1: off): the
     radical grading towards fracture tips / intersections of the module docstring, size
-    ``h_fracture * max(r, sqrt(d / R))``. ``size_at(points (n, 2)) -> (n,)`` is an extra
+    ``h_fracture * max(r, sqrt(d / R))`` (off here by default; the library's default is the
+    scene's ``[mesh]``, tips 0.5, which :func:`refstate_dfm.meshing.build_grid` passes).
+    ``size_at(points (n, 2)) -> (n,)`` is an extra
     size field in m (combined by min; must be a deterministic function of the point).
     ``algorithm`` is a name in :data:`ALGORITHMS` or a gmsh ``Mesh.Algorithm`` code. ``quiet``
     keeps gmsh silent.
@@ -521,6 +532,8 @@ def mesh_network(
                                    (intersection_refinement, network_intersections(network))):
                     if ratio is not None and float(ratio) < 1.0 and idx.size:
                         extra += _grading_fields(gmsh, *_grading(network, idx), float(ratio), h_fracture)
+                # module docstring: the 1D integration of the graded size (else gmsh's default)
+                opt("Mesh.LcIntegrationPrecision", GRADED_INTEGRATION_PRECISION if extra else 1e-9)
                 _fracture_size_fields(gmsh, np.arange(1, nedge + 1), np.hypot(d[:, 0], d[:, 1]),
                                       h_fracture, h_far, h_fracture + (h_far - h_fracture) / size_gradient,
                                       extra)

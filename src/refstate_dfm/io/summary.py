@@ -92,7 +92,8 @@ def model_summary(model: Any, init: Any, *, timings: Mapping[str, float], run: A
 
     ``indicators``: the per-cell error indicators of X0 (:func:`refstate_dfm.indicators.error_indicators`),
     summarized as the ``error_indicators`` block (per quantity: estimate = root sum of squares,
-    max, argmax, cells); ``adapt``: the ``adapt`` block (:meth:`refstate_dfm.indicators.AdaptResult.summary`).
+    max, argmax, cells), and, with a forward ``run``, those of its final state in
+    ``run.error_indicators``; ``adapt``: the ``adapt`` block (:meth:`refstate_dfm.indicators.AdaptResult.summary`).
     """
     from .. import __version__
 
@@ -145,6 +146,10 @@ def model_summary(model: Any, init: Any, *, timings: Mapping[str, float], run: A
                       "fracture_pressure_max_change": float(np.max(fr["fracture_pressure"] - f["fracture_pressure"]))
                       if "fracture_pressure" in fr else None,
                       "aperture_hydr": _stats(fr.get("aperture_hydr", []))}
+        if indicators is not None:  # the indicators of the final state (X0 is at rest: its flow ones are round-off)
+            from ..indicators import error_indicators, indicator_summary
+
+            out["run"]["error_indicators"] = indicator_summary(error_indicators(model, run.reference, run.final.dx))
         if "temperature" in fr:
             out["run"]["temperature"] = {"matrix": _stats(fr["temperature"]),
                                          "fracture": _stats(fr.get("fracture_temperature", [])),

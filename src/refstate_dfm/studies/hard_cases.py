@@ -231,7 +231,9 @@ def _check_near_zero(model, init):
     exact = -1.0 / model.params.t_char  # sigma_yy = -1 Pa on a horizontal fracture
     err = float(np.abs(lam_n / exact - 1.0).max())
     closed = bool(np.all(f["contact_state"] > 0))
-    ok = closed and err <= 1e-6
+    # to Newton's tolerance (the residual of the scaled contact rows is lambda's error in t_char):
+    # a direct solve's last step is exact (8e-9 rel.), an inexact one only to its forcing term (2e-5)
+    ok = closed and err * abs(exact) <= model.scene.solver.newton_tolerance
     return ok, f"lambda_n = -1e-6 t_char to rel. {err:.1e}, all closed: {closed}", {"lambda_n_rel_error": err}
 
 
@@ -735,8 +737,9 @@ register(HardCase(
     "on the coarsest mesh the rigid-mode (rotation) reaction is 1.6e-3 of the load: the MPSA "
     "weak-symmetry torque defect (5.4e-4 and 1.6e-4 at h/2 and h/4); it failed the first "
     "reaction bound 1e-3 and fixed the bound at 1e-2",
-    sweep_tables([[109.0, -3106.0, 72.0, -3074.5], [86.5, -3038.5, 101.0, -3068.0], [32.5, -3006.5, 66.0, -3069.0]],
-                 0.19, 0.21, 1000.0),
+    merge(sweep_tables([[109.0, -3106.0, 72.0, -3074.5], [86.5, -3038.5, 101.0, -3068.0],
+                        [32.5, -3006.5, 66.0, -3069.0]], 0.19, 0.21, 1000.0),
+          {"mesh": {"tip_refinement": 1.0}}),  # the mesh it was found on (ungraded: 5.8e-5 with the default tips)
     "rigid_modes",
     regression=True,
 ))

@@ -5,7 +5,10 @@ wall time of each stage (``time.perf_counter``): ``mesh``, ``discretize``, ``ass
 * VERIFICATION 3a, Sneddon's crack: :func:`solve_crack` (one mesh), :func:`crack_level` (the
   five crack positions of one level and their geometric-mean error).
 * The inclined crack under compression (frictional slip, Phan et al. 2003):
-  :func:`solve_compression_crack`, :func:`compression_level`.
+  :func:`solve_compression_crack`, :func:`compression_level`, :func:`compression_refinement`
+  (the a/h of a given fracture-cell count on the graded mesh).
+* Both cracks are set up by :func:`crack_setup` (mesh, operators, contact problem, exact far
+  field), which ``indicators.crack_run`` uses too.
 * VERIFICATION 1c, Mandel's problem: :func:`mandel`.
 
 Compression crack setup: the crack of half-length a at 20 deg to the compression axis (y) in the
@@ -17,7 +20,8 @@ with h = a / refinement along the crack, ``h_far`` = 20 h, a size gradient 2.5 h
 every mesh size halves from one level to the next; the library's fixed gradient 0.25 leaves the
 cells at distance d >~ 4h from the crack at ~0.25 d on every level, and the error of that
 unrefined far mesh held the observed order at 0.85) and the mesher's ``tip_refinement`` (None:
-the library default of ``[mesh]``). Errors:
+the library default of ``[mesh]``, 0.5; the tip grading adds (1 - r) a/h fracture cells, so the
+crack has (3 - r) a/h of them). Errors:
 relative L2 norms (cell-length weighted) of the slip magnitude over the fracture cells farther
 than 0.1a from the tips (``error``) and over all cells (``error_tips``), exact slip at the cell
 centres.
@@ -28,7 +32,8 @@ a in the box [-10a, 10a]^2, fluid pressure p0 as ``p_f``, no matrix pressure, co
 zero displacement at 10a the truncation error ~(a/R)^2 (1.6 % at a/h = 20) would swamp the
 discretization error below h ~ a/10 (docs/contact_mechanics.md). Meshes: gmsh with
 h = h_fracture = a / refinement along the crack, h_far = 20 h and a size gradient 2.5 h/a, so that
-every size halves from one level to the next. One unstructured mesh's error scatters by up to a
+every size halves from one level to the next; no tip grading (whatever the ``[mesh]`` default: the
+rates of VERIFICATION 3a are those of the ungraded mesh). One unstructured mesh's error scatters by up to a
 factor 2 with the mesh alignment near the tips, so a level is solved for the five fixed crack
 positions :data:`OFFSETS` (centre shifted by < 0.05a; the exact far field moves with it) and its
 error is the geometric mean. Error: relative L2 norm of the opening over fracture cells farther
@@ -43,6 +48,8 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -93,36 +100,83 @@ def _split_seconds(total: float, parts: dict[str, float]) -> dict[str, float]:
     return out
 
 
+@dataclass(frozen=True)
+class CrackSetup:
+    """A straight crack of half-length a in :data:`BOX`, meshed, discretized, with the exact
+    far field on the box (:func:`crack_setup`). ``t``: the unit tangent, ``s``: the fracture cell
+    centres' coordinate along it, ``values``: the Dirichlet face displacements, ``p_f``: the
+    fracture pressure (Sneddon) or None; ``seconds``: ``mesh`` (meshing and grid) and ``discretize``."""
+
+    case: str
+    mdg: Any
+    ops: Any
+    cm: ContactMechanics
+    centre: np.ndarray
+    t: np.ndarray
+    s: np.ndarray
+    values: np.ndarray
+    p_f: np.ndarray | None
+    seconds: dict[str, float]
+
+
+CRACK_CASES = ("sneddon", "compression")
+
+
+def crack_setup(case: str, refinement: float, angle_deg: float = 0.0, offset=(0.0, 0.0), *,
+                tip_refinement: float | None = 1.0, size_at: Callable[[np.ndarray], np.ndarray] | None = None,
+                h_far_factor: float = 20.0, size_gradient: float | None = None, contact: bool = True) -> CrackSetup:
+    """The one setup of the verification cracks (module docstring): ``case`` ``"sneddon"`` (the
+    crack at ``angle_deg``, pressure p0 on its walls, friction 0.6) or ``"compression"`` (20 deg
+    to the uniaxial load, friction tan 30 deg, no fluid; ``angle_deg`` ignored), centre ``offset``,
+    h = a / ``refinement`` along the crack, ``h_far = h_far_factor * h``, the size gradient 2.5 h/a
+    (``size_gradient`` None) or a fixed one; ``tip_refinement`` is the mesher's ratio (None: the
+    ``[mesh]`` default, 1: off) and ``size_at`` an extra size field (m) combined by min."""
+    if case not in CRACK_CASES:
+        raise ValueError(f"crack case {case!r} is not one of {CRACK_CASES}")
+    t_start = time.perf_counter()
+    h = A / refinement
+    angle = np.deg2rad(angle_deg)
+    t = compression_frame()[0] if case == "compression" else np.array([np.cos(angle), np.sin(angle)])
+    centre = np.asarray(offset, dtype=float)
+    net, _ = clean_network(np.r_[centre - A * t, centre + A * t][None, :], BOX, 1e-6)
+    if tip_refinement is None:
+        from ..scene import Mesh
+
+        tip_refinement = Mesh().tip_refinement
+    gradient = 2.5 * h / A if size_gradient is None else size_gradient
+    trimesh = mesh_network(net, BOX, h, h_far_factor * h, quiet=True, size_gradient=gradient,
+                           tip_refinement=None if tip_refinement >= 1.0 else tip_refinement, size_at=size_at)
+    mdg = build_mdgrid(trimesh, BOX)
+    t_mesh = time.perf_counter()
+    g, fr = mdg.matrix, mdg.fracture
+    bc = mechanics_bc(mdg, {side: "fixed" for side in ("left", "right", "bottom", "top")})
+    ops = build_mechanics_operators(mdg, isotropic_stiffness(MU, LAM, g.num_cells), bc)
+    friction = COMPRESSION["friction"] if case == "compression" else 0.6
+    cm = ContactMechanics(ops, ContactParameters(friction=friction, t_char=T_CHAR, contact=contact,
+                                                 c=default_contact_constant(E, 2.0 * HALF_WIDTH, T_CHAR)))
+    values = np.zeros((g.num_faces, 2))
+    outer = (mdg.face_side >= 0) & (mdg.face_side < FRACTURE_WALL)
+    xf = g.face_centers[outer] - centre
+    values[outer] = (compression_displacement(xf[:, 0], xf[:, 1]) if case == "compression"
+                     else sneddon_displacement(xf[:, 0], xf[:, 1], angle))
+    p_f = None if case == "compression" else np.full(fr.num_cells, P0)
+    return CrackSetup(case=case, mdg=mdg, ops=ops, cm=cm, centre=centre, t=t,
+                      s=(fr.cell_centers - centre) @ t, values=values.ravel(), p_f=p_f,
+                      seconds={"mesh": t_mesh - t_start, "discretize": time.perf_counter() - t_mesh})
+
+
 def solve_crack(refinement: int, angle_deg: float = 0.0, offset=(0.0, 0.0), contact: bool = True,
                 newton: NewtonOptions = NewtonOptions()) -> dict:
     """Mesh, discretize and solve one Sneddon crack (VERIFICATION 3a); the opening error,
     diagnostics and the stage timings (``seconds``)."""
     t_start = time.perf_counter()
-    h = A / refinement
-    angle = np.deg2rad(angle_deg)
-    t = np.array([np.cos(angle), np.sin(angle)])
-    centre = np.asarray(offset, dtype=float)
-    seg = np.r_[centre - A * t, centre + A * t][None, :]
-    net, _ = clean_network(seg, BOX, 1e-6)
-    mdg = build_mdgrid(mesh_network(net, BOX, h, 20.0 * h, quiet=True, size_gradient=2.5 * h / A), BOX)
-    t_mesh = time.perf_counter()
-    g = mdg.matrix
-    bc = mechanics_bc(mdg, {side: "fixed" for side in ("left", "right", "bottom", "top")})
-    ops = build_mechanics_operators(mdg, isotropic_stiffness(MU, LAM, g.num_cells), bc)
-    params = ContactParameters(friction=0.6, t_char=T_CHAR, contact=contact,
-                               c=default_contact_constant(E, 2.0 * HALF_WIDTH, T_CHAR))
-    cm = ContactMechanics(ops, params)
-    t_disc = time.perf_counter()
+    st = crack_setup("sneddon", refinement, angle_deg, offset, tip_refinement=1.0, contact=contact)
+    mdg, ops, cm, s = st.mdg, st.ops, st.cm, st.s
+    g, fr = mdg.matrix, mdg.fracture
     cm.assemble, t_asm = _timed(cm.assemble)  # every residual/Jacobian evaluation of the Newton solve
-    values = np.zeros((g.num_faces, 2))
-    outer = (mdg.face_side >= 0) & (mdg.face_side < FRACTURE_WALL)
-    xf = g.face_centers[outer] - centre
-    values[outer] = sneddon_displacement(xf[:, 0], xf[:, 1], angle)
-    fr = mdg.fracture
-    res = cm.solve_step(cm.zeros(), cm.zeros(), values.ravel(), p_f=np.full(fr.num_cells, P0), options=newton)
+    res = cm.solve_step(cm.zeros(), cm.zeros(), st.values, p_f=st.p_f, options=newton)
     sp = cm.split(res.x)
     jump = (ops.jump @ sp["u_m"]).reshape(-1, 2)
-    s = (fr.cell_centers - centre) @ t
     exact = sneddon_opening(s)
     inner = np.abs(s) < (1.0 - TIP_EXCLUSION) * A
     w = fr.cell_volumes[inner]
@@ -136,8 +190,7 @@ def solve_crack(refinement: int, angle_deg: float = 0.0, offset=(0.0, 0.0), cont
         "tangential_error": float(np.sqrt(np.sum(w * jump[inner, 0] ** 2) / np.sum(w * exact[inner] ** 2))),
     }
     out["seconds"] = _split_seconds(time.perf_counter() - t_start, {
-        "mesh": t_mesh - t_start, "discretize": t_disc - t_mesh, "assemble": t_asm[0],
-        "solve": res.seconds_solve})
+        **st.seconds, "assemble": t_asm[0], "solve": res.seconds_solve})
     return out
 
 
@@ -166,45 +219,23 @@ def crack_level(refinement: int, angle_deg: float = 0.0, offsets=OFFSETS, **kwar
 
 
 # ------------------------------------------------------------------ inclined crack under compression
-def solve_compression_crack(refinement: int, offset=(0.0, 0.0), *, tip_refinement: float | None = None,
+def solve_compression_crack(refinement: float, offset=(0.0, 0.0), *, tip_refinement: float | None = None,
                             h_far_factor: float = 20.0, size_gradient: float | None = None,
                             newton: NewtonOptions = NewtonOptions()) -> dict:
-    """Mesh, discretize and solve the inclined crack under compression (module docstring) with
-    ``refinement`` = a/h; slip errors (tips excluded / included), the effective crack length
-    ``a_eff`` (:func:`effective_half_length`), diagnostics, stage timings.
+    """Mesh, discretize and solve the inclined crack under compression (module docstring,
+    :func:`crack_setup`) with ``refinement`` = a/h; slip errors (tips excluded / included), the
+    effective crack length ``a_eff`` (:func:`effective_half_length`), diagnostics, stage timings.
     ``tip_refinement``: the mesher's ratio (None: the ``[mesh]`` default); ``size_gradient``:
     None for 2.5 h/a (every mesh size scales with h), a number for a fixed gradient."""
-    from ..scene import Mesh
-
     t_start = time.perf_counter()
-    h = A / refinement
-    t, n, sn, tau = compression_frame()
-    centre = np.asarray(offset, dtype=float)
-    seg = np.r_[centre - A * t, centre + A * t][None, :]
-    net, _ = clean_network(seg, BOX, 1e-6)
-    tip = Mesh().tip_refinement if tip_refinement is None else tip_refinement
-    gradient = 2.5 * h / A if size_gradient is None else size_gradient
-    trimesh = mesh_network(net, BOX, h, h_far_factor * h, quiet=True, size_gradient=gradient,
-                           tip_refinement=None if tip >= 1.0 else tip)
-    mdg = build_mdgrid(trimesh, BOX)
-    t_mesh = time.perf_counter()
-    g = mdg.matrix
-    bc = mechanics_bc(mdg, {side: "fixed" for side in ("left", "right", "bottom", "top")})
-    ops = build_mechanics_operators(mdg, isotropic_stiffness(MU, LAM, g.num_cells), bc)
-    params = ContactParameters(friction=COMPRESSION["friction"], t_char=T_CHAR,
-                               c=default_contact_constant(E, 2.0 * HALF_WIDTH, T_CHAR))
-    cm = ContactMechanics(ops, params)
-    t_disc = time.perf_counter()
+    st = crack_setup("compression", refinement, offset=offset, tip_refinement=tip_refinement,
+                     h_far_factor=h_far_factor, size_gradient=size_gradient)
+    mdg, ops, cm, s = st.mdg, st.ops, st.cm, st.s
+    g, fr = mdg.matrix, mdg.fracture
     cm.assemble, t_asm = _timed(cm.assemble)
-    values = np.zeros((g.num_faces, 2))
-    outer = (mdg.face_side >= 0) & (mdg.face_side < FRACTURE_WALL)
-    xf = g.face_centers[outer] - centre
-    values[outer] = compression_displacement(xf[:, 0], xf[:, 1])
-    fr = mdg.fracture
-    res = cm.solve_step(cm.zeros(), cm.zeros(), values.ravel(), options=newton)
+    res = cm.solve_step(cm.zeros(), cm.zeros(), st.values, options=newton)
     sp = cm.split(res.x)
     jump = (ops.jump @ sp["u_m"]).reshape(-1, 2)
-    s = (fr.cell_centers - centre) @ t
     exact = compression_slip(s)
     slip = np.abs(jump[:, 0])
     inner = np.abs(s) < (1.0 - TIP_EXCLUSION) * A
@@ -222,9 +253,21 @@ def solve_compression_crack(refinement: int, offset=(0.0, 0.0), *, tip_refinemen
         "states": cm.states(res.x, cm.zeros(), cm.zeros()),
     }
     out["seconds"] = _split_seconds(time.perf_counter() - t_start, {
-        "mesh": t_mesh - t_start, "discretize": t_disc - t_mesh, "assemble": t_asm[0],
-        "solve": res.seconds_solve})
+        **st.seconds, "assemble": t_asm[0], "solve": res.seconds_solve})
     return out
+
+
+def compression_refinement(fracture_cells: float, tip_refinement: float | None = None) -> float:
+    """The a/h at which the compression crack's mesh has ``fracture_cells`` fracture cells with
+    the mesher's ``tip_refinement`` (None: the ``[mesh]`` default): the radical grading
+    ``h max(r, sqrt(d/R))`` over d < R = GRADING_RADIUS * 2a adds ``(R/h)(1 - r)`` cells per tip
+    (the integral of 1/size), so the crack has ``(2 + 4 GRADING_RADIUS (1 - r)) a/h`` cells
+    ((3 - r) a/h at GRADING_RADIUS 0.25; measured: exactly 20 ... 320 at r = 0.2, 0.3, 0.5)."""
+    from ..geometry.mesher import GRADING_RADIUS
+    from ..scene import Mesh
+
+    r = Mesh().tip_refinement if tip_refinement is None else float(tip_refinement)
+    return float(fracture_cells) / (2.0 + 4.0 * GRADING_RADIUS * (1.0 - min(r, 1.0)))
 
 
 def effective_half_length(s: np.ndarray, slip: np.ndarray, exact: np.ndarray, reach: float = 0.9) -> float:
