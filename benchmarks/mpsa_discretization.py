@@ -78,6 +78,9 @@ def superlu_time(a, limit: float):
 
 
 def pardiso_time(a, solver):
+    """One analysis + numeric factorization (the handle kept; the stored ordering and factors
+    forgotten, else the solver would reuse them for the same matrix)."""
+    solver.reset()
     t0 = time.perf_counter()
     solver.factorize(a)
     return time.perf_counter() - t0

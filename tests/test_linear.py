@@ -31,6 +31,18 @@ def test_reused_solver_and_threshold() -> None:
             assert np.abs(k * (a @ x) - b).max() < 1e-9 * np.abs(b).max()
 
 
+@pytest.mark.parametrize("backend", ["scipy"] + (["pardiso"] if pardiso_available() else []))
+def test_one_solver_for_systems_of_different_sizes(backend: str) -> None:
+    """A reused solver handle given a matrix of another size analyses it afresh (it once tried to
+    unite the two patterns and raised "inconsistent shapes"); back to the first size it solves
+    that system again."""
+    s = DirectSolver(backend, pardiso_min_size=1, reduce_min_size=1)
+    for n in (300, 500, 300):
+        a, b = system(n)
+        x = s.factorize(a)(b)
+        assert np.abs(a @ x - b).max() < 1e-10 * np.abs(b).max()
+
+
 def test_singular_and_bad_input() -> None:
     a = sps.csr_matrix(np.array([[1.0, 0.0], [0.0, 0.0]]))
     with pytest.raises(LinearSolverError, match="empty rows \\[1\\]"):
@@ -68,3 +80,20 @@ def test_scipy_backend_can_equilibrate_badly_scaled_systems() -> None:
     assert scaled_error(solve(a, b, "scipy", equilibrate=True)) < 2e-12
     many = solve(a, np.column_stack([b, 2 * b]), "scipy", equilibrate=True)  # several right-hand sides
     assert many.shape == (n, 2) and scaled_error(many[:, 1] / 2) < 2e-12
+
+
+@pytest.mark.skipif(not pardiso_available(), reason="pardiso (MKL) not installed")
+def test_pardiso_runs_in_conditional_numerical_reproducibility_mode() -> None:
+    """iparm[33] > 0 (CNR) and no parallel nested dissection (iparm[1] = 3 disables CNR): the
+    threaded factorization is otherwise not bitwise reproducible, and on Salt Cove at 1 m /
+    10.8 m the semi-smooth Newton path took 5 or 9 iterations in runs of the same scene."""
+    from refstate_dfm.solvers.linear import _pardiso_handle
+
+    h = _pardiso_handle()
+    assert h.iparm[33] >= 1 and h.iparm[1] != 3
+    a, b = system()
+    s = DirectSolver("pardiso")
+    x1 = s.factorize(a)(b)
+    s.reset()
+    x2 = s.factorize(a)(b)
+    assert np.array_equal(x1, x2)

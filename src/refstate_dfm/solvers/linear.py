@@ -349,7 +349,8 @@ class DirectSolver:
         self._last = None  # (the previous factors are freed before the new ones are made: peak memory)
         fresh = vals is None
         if fresh:
-            self._pattern = _Pattern.of(a) if self._pattern is None else self._pattern.union(a)
+            same = self._pattern is not None and self._pattern.shape == a.shape
+            self._pattern = self._pattern.union(a) if same else _Pattern.of(a)  # another size: a new pattern
             vals = self._pattern.values(a)
             big = a.shape[0] >= self.reduce_min_size
             self._reduction = _Reduction(self._pattern) if self.reduce and big else None
@@ -548,7 +549,19 @@ def _pardiso_handle():
     h.iparm[9] = 8  # pivot perturbation 1e-8 (see DirectSolver)
     h.iparm[10] = 1  # scaling ...
     h.iparm[12] = 1  # ... and weighted matching (nonsymmetric defaults)
+    # conditional numerical reproducibility on the machine's threads: without it the parallel
+    # factorization's summation order varies from run to run, and the semi-smooth Newton path of
+    # Salt Cove at 1 m / 10.8 m took 5 or 9 iterations in runs of the same scene (measured)
+    h.iparm[33] = max(1, _mkl_threads(h))
     return h
+
+
+def _mkl_threads(h) -> int:
+    """The number of threads MKL will use (``mkl_get_max_threads``), else the usable cores."""
+    try:
+        return int(h.libmkl.mkl_get_max_threads())
+    except (AttributeError, OSError):
+        return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
 
 
 def _relative_residual(a: sps.csr_matrix, x: np.ndarray, b: np.ndarray) -> float:
