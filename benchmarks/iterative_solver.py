@@ -2,7 +2,8 @@
 Salt Cove: Krylov iterations per Newton step, time and peak memory, per mesh size and regime.
 
     python benchmarks/iterative_solver.py [--sizes 6/120 4/80 2/60 1/10.8] [--regimes stick slip k1e6]
-                                          [--solvers iterative pardiso] [--out docs/figures/iterative]
+                                          [--solvers iterative pardiso] [--out docs/figures/iterative] [--append]
+                                          [--gmres-tolerance 1e-10]
     python benchmarks/iterative_solver.py --scale [--scale-size 0.5/1.8] [--timeout 1500]
 
 Every (size, regime, solver) runs in its own process (its peak resident memory is its own,
@@ -33,12 +34,14 @@ def _load() -> str:
     return " / ".join(f"{v:.1f}" for v in os.getloadavg())
 
 
-def run_case(size: str, regime: str, solver: str) -> dict:
+def run_case(size: str, regime: str, solver: str, gmres_tolerance: float | None = None) -> dict:
     import refstate_dfm as rd
     from refstate_dfm.cli import demo_scene
 
     hf, hfar = (float(v) for v in size.split("/"))
     over = {"mesh.h_fracture": hf, "mesh.h_far": hfar, "solver.linear_solver": solver, **REGIMES[regime]}
+    if gmres_tolerance is not None and solver in ("iterative", "petsc"):
+        over["solver.gmres_tolerance"] = gmres_tolerance
     scene, _ = demo_scene(over)
     t0 = time.perf_counter()
     model = rd.build(scene)
@@ -48,7 +51,8 @@ def run_case(size: str, regime: str, solver: str) -> dict:
     newton = [h.newton_iterations for h in init.history]
     k = getattr(model.solver, "krylov", None)
     last = init.history[-1] if init.history else None
-    out = {"size": size, "regime": regime, "solver": solver, "cells": model.mdg.matrix.num_cells,
+    out = {"size": size, "regime": regime, "solver": solver, "gmres_tolerance": scene.solver.gmres_tolerance,
+           "cells": model.mdg.matrix.num_cells,
            "fracture_cells": model.mdg.fracture.num_cells, "unknowns": model.unknowns.total,
            "converged": bool(init.converged), "newton": newton, "seconds_total": total,
            "seconds_build": t_build, "seconds_solve": model.timings.get("solve", 0.0),
@@ -88,16 +92,17 @@ def _plot(rows: list[dict], out: Path) -> None:
 
 def _table(rows: list[dict]) -> str:
     lines = ["| size h_f/h_far | regime | solver | cells | unknowns | Newton | Krylov it./step mean (max) | "
-             "solve s/step | total s | peak MB | load |", "|" + "---|" * 11]
+             "fallbacks | solve s/step | total s | peak MB | load |", "|" + "---|" * 12]
     for r in rows:
         if "error" in r:
             lines.append(f"| {r['size']} | {r['regime']} | {r['solver']} | – | – | failed: {r['error'][:80]} |"
-                         " | | | | |")
+                         " | | | | | |")
             continue
         k = r.get("krylov")
         kr = f"{k['iterations_mean']:.0f} ({k['iterations_max']})" if k else "–"
         lines.append(f"| {r['size']} | {r['regime']} | {r['solver']} | {r['cells']} | {r['unknowns']} | "
-                     f"{r['newton']} | {kr} | {r['seconds_solve'] / max(r['newton_steps'], 1):.2f} | "
+                     f"{r['newton']} | {kr} | {k['fallbacks'] if k else '–'} | "
+                     f"{r['seconds_solve'] / max(r['newton_steps'], 1):.2f} | "
                      f"{r['seconds_total']:.1f} | {r['peak_mb']:.0f} | {r['load']} |")
     return "\n".join(lines) + "\n"
 
@@ -159,9 +164,13 @@ def main() -> None:
     ap.add_argument("--scale", action="store_true")
     ap.add_argument("--scale-size", default="0.5/1.8")
     ap.add_argument("--timeout", type=float, default=1500.0)
+    ap.add_argument("--gmres-tolerance", type=float, default=None,
+                    help="solver.gmres_tolerance of the Krylov solvers (default: the scene's)")
+    ap.add_argument("--append", action="store_true",
+                    help="keep the rows of --out/results.json of other (size, regime, solver) cases")
     args = ap.parse_args()
     if args.case:
-        print(json.dumps(run_case(*args.case)))
+        print(json.dumps(run_case(*args.case, gmres_tolerance=args.gmres_tolerance)))
         return
     if args.scale:
         scale(args.scale_size)
@@ -169,10 +178,16 @@ def main() -> None:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     rows = []
+    if args.append and (out / "results.json").exists():
+        new = {(sz, rg, sv) for sz in args.sizes for rg in args.regimes for sv in args.solvers}
+        rows = [r for r in json.loads((out / "results.json").read_text())
+                if (r["size"], r["regime"], r["solver"]) not in new]
     for size in args.sizes:
         for regime in args.regimes:
             for solver in args.solvers:
                 cmd = [sys.executable, __file__, "--case", size, regime, solver]
+                if args.gmres_tolerance is not None:
+                    cmd += ["--gmres-tolerance", str(args.gmres_tolerance)]
                 try:
                     p = subprocess.run(cmd, capture_output=True, text=True, timeout=args.timeout)
                     row = json.loads(p.stdout.strip().splitlines()[-1]) if p.returncode == 0 else \

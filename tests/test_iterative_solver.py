@@ -102,6 +102,73 @@ def test_preconditioner_in_every_contact_state(state):
     assert solver.krylov.fallbacks == 0
 
 
+@pytest.mark.parametrize("state", ["open", "stick", "slip"])
+def test_mechanics_stage_is_exact_with_an_exact_elastic_solve(state):
+    """The contact-mechanics stage is T K~^-1 Q (local transformations, lambda and the constrained
+    jumps eliminated exactly): with its V-cycle replaced by an LU of the same matrix it inverts
+    the mechanics block (u, u_m, lambda, rigid) to round-off, in every contact state."""
+    from refstate_dfm.solvers.iterative import BlockPreconditioner
+
+    model, (a, _) = _jacobian()
+    m = _with_state(model, a, state)
+    pc = BlockPreconditioner(block_layout(model), m)
+    st = pc.mechanics
+    expect = {"open": 0, "stick": 2, "slip": 1}[state]  # constrained jump components per cell
+    assert np.all(st.states == expect)
+    lu = spla.splu(st.amg.built_for.tocsc())
+    st.amg = lu.solve
+    if st.nr:
+        st.z_r = np.column_stack([lu.solve(np.asarray(st.a_ur[:, i].todense()).ravel()) for i in range(st.nr)])
+        st.k_r = np.asarray(st.a_ru @ st.z_r)
+    am = m[st.rows][:, st.cols]
+    rhs = np.random.default_rng(5).standard_normal(am.shape[0])
+    x = st(rhs)
+    assert np.linalg.norm(am @ x - rhs) <= 1e-9 * np.linalg.norm(rhs)
+
+
+class _Captured(Exception):
+    """Stops an initialization once its first Newton system is captured."""
+
+
+def _first_salt_cove_system(**over):
+    from refstate_dfm.cli import demo_scene
+
+    scene, _ = demo_scene({"mesh.h_fracture": 6, "mesh.h_far": 120, **over})
+    model = rd.build(scene)
+    seen = []
+
+    def spy(a):
+        def call(r):
+            seen.append((sps.csr_matrix(a).copy(), np.array(r)))
+            raise _Captured
+
+        return call
+
+    model.solver.factorize = spy
+    with pytest.raises(_Captured):
+        model.initialize()
+    return model, seen[0]
+
+
+#: GMRES iterations to 1e-8 on the first Newton system of Salt Cove at 6 m / 120 m: measured 26
+#: (stick and slip cells; docs/iterative_solvers.md), 26-37 up to 2 m / 60 m; the preconditioner
+#: before the contact transformation did not converge in 400. The bound leaves room for
+#: platform differences in the AMG aggregation, not for a return of that failure.
+SALT_COVE_ITERATIONS = 40
+#: per Newton step of a whole initialization at gmres_tolerance 1e-10: measured at most 37
+SALT_COVE_NEWTON_ITERATIONS = 60
+
+
+def test_gmres_converges_on_salt_cove_within_a_bound():
+    model, (a, r) = _first_salt_cove_system()
+    solver = IterativeSolver(block_layout(model), fallback=False)  # the scene defaults: restart 40, 1e-8
+    x = solver.factorize(a)(r)
+    assert np.linalg.norm(a @ x - r) <= 1e-8 * np.linalg.norm(r) * 1.0001
+    assert solver.krylov.iterations[-1] <= SALT_COVE_ITERATIONS, solver.krylov.iterations
+    states = np.bincount(solver._pc.mechanics.states, minlength=3)
+    assert states[1] > 0 and states[2] > 0  # slip and stick cells both present (the stage's two branches)
+
+
 def test_fallback_warns_and_is_correct_and_can_be_disabled():
     model, (a, r) = _jacobian()
     lay = block_layout(model)
@@ -148,7 +215,7 @@ def test_gmres_right_matches_a_direct_solve():
 
 def test_scene_keys_and_factory():
     scene = load_scene(SCENES / "single_fracture.toml")
-    assert scene.solver.gmres_restart == 40 and scene.solver.gmres_tolerance == 1e-8
+    assert scene.solver.gmres_restart == 40 and scene.solver.gmres_tolerance == 1e-10
     with pytest.raises(SceneError):
         scene.replace(**{"solver.linear_solver": "cg"})
     with pytest.raises(SceneError):
@@ -184,6 +251,31 @@ def test_hard_cases_with_the_iterative_solver(name):
     assert r.as_expected, (r.outcome, r.message[:300], r.notes)
     fell = [w for w in caught if issubclass(w.category, IterativeFallbackWarning)]
     assert not fell, [str(w.message)[:200] for w in fell]
+
+
+@pytest.mark.slow
+def test_salt_cove_same_x0_and_newton_iterations_as_direct():
+    """Salt Cove (6 m / 120 m, friction 0.6: stick and slip cells) initialized with the iterative
+    and the direct solver: the same Newton iterations, X0 to the linear tolerance, no fallback,
+    GMRES within the bound at every step. gmres_tolerance 1e-10: at the scene default 1e-8 the
+    first step took 5 Newton iterations instead of 4 (measured; docs/iterative_solvers.md)."""
+    from refstate_dfm.cli import demo_scene
+
+    runs = {}
+    for solver in ("direct", "iterative"):
+        scene, _ = demo_scene({"mesh.h_fracture": 6, "mesh.h_far": 120, "solver.linear_solver": solver,
+                               "solver.gmres_tolerance": 1e-10})
+        model = rd.build(scene)
+        runs[solver] = (model, model.initialize())
+    (md, direct), (mi, it) = runs["direct"], runs["iterative"]
+    assert direct.converged and it.converged
+    assert [h.newton_iterations for h in it.history] == [h.newton_iterations for h in direct.history]
+    d = md.increment_scale()
+    xd, xi = d * md.unknowns.join(direct.reference.values), d * mi.unknowns.join(it.reference.values)
+    assert np.abs(xi - xd).max() <= 1e-6 * max(np.abs(xd).max(), 1.0)
+    k = mi.solver.krylov
+    assert k.failures == 0 and k.fallbacks == 0
+    assert max(k.iterations) <= SALT_COVE_NEWTON_ITERATIONS, k.iterations
 
 
 @pytest.mark.slow

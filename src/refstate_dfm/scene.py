@@ -613,7 +613,7 @@ class Solver:
     newton_tolerance: float = _spec(1e-10, _number(gt=0), "-")
     max_newton_iterations: int = _spec(50, _integer(ge=1))
     #: "auto": pardiso where it installs, else SuperLU, at every size (solvers/factory.py; the
-    #: iterative solver does not yet converge on Salt Cove, docs/iterative_solvers.md); "direct":
+    #: iterative solver is slower than pardiso where the LU fits, docs/iterative_solvers.md); "direct":
     #: SuperLU; "iterative": block-preconditioned GMRES (pyamg); "petsc": the PETSc backend (petsc4py)
     linear_solver: str = _spec("auto", _choice("auto", "direct", "pardiso", "iterative", "petsc"))
     gmres_restart: int = _spec(40, _integer(ge=1))  # GMRES restart length (iterative)

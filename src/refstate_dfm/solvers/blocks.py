@@ -56,6 +56,12 @@ class BlockLayout:
     #: empty without interface displacements
     interface_group_rows: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), dtype=np.int64))
     interface_group_cols: np.ndarray = field(default_factory=lambda: np.zeros((0, 0), dtype=np.int64))
+    #: per fracture cell its two interface cells (side 1, whose outward normal is the fracture
+    #: normal, then side 2; ``grids/mdgrid.py``) and its rotation ``R = [t; n]`` (global to
+    #: local): the jump is ``R (u_m[side 2] - u_m[side 1])``. Empty without interface
+    #: displacements, or where a fracture cell does not have exactly one interface cell per side.
+    fracture_mortars: np.ndarray = field(default_factory=lambda: np.zeros((0, 2), dtype=np.int64))
+    fracture_rotations: np.ndarray = field(default_factory=lambda: np.zeros((0, 2, 2)))
 
     def cols_of(self, *names: str) -> np.ndarray:
         """The columns of the unknown blocks ``names`` (those present), concatenated."""
@@ -129,7 +135,26 @@ def block_layout(model) -> BlockLayout:
     e_rng = {n: (eqs.slice(n).start, eqs.slice(n).stop) for n in eqs.names}
     where = {v.name: v.where for part in model.parts for v in getattr(part, "unknowns", ()) if v.name in unk.names}
     g_rows, g_cols = _interface_groups(mdg, u_rng, e_rng)
-    return BlockLayout(unk.total, tuple(blocks), vd, vc, u_rng, where, e_rng, g_rows, g_cols)
+    mortars, rot = _fracture_sides(mdg) if "u_m" in u_rng else (np.zeros((0, 2), dtype=np.int64), np.zeros((0, 2, 2)))
+    return BlockLayout(unk.total, tuple(blocks), vd, vc, u_rng, where, e_rng, g_rows, g_cols, mortars, rot)
+
+
+def _fracture_sides(mdg) -> tuple[np.ndarray, np.ndarray]:
+    """(:attr:`BlockLayout.fracture_mortars`, :attr:`BlockLayout.fracture_rotations`)."""
+    intf, nf = mdg.interface, mdg.interface.num_fracture_cells
+    empty = (np.zeros((0, 2), dtype=np.int64), np.zeros((0, 2, 2)))
+    if nf == 0 or intf.num_cells == 0:
+        return empty
+    fc, side = np.asarray(intf.fracture_cell, dtype=np.int64), np.asarray(intf.side)
+    out = np.full((nf, 2), -1, dtype=np.int64)
+    for k, s in enumerate((-1, 1)):
+        on = side == s
+        if np.bincount(fc[on], minlength=nf).max(initial=0) > 1:
+            return empty
+        out[fc[on], k] = np.flatnonzero(on)
+    if np.any(out < 0):
+        return empty
+    return out, np.asarray(mdg.fracture.rotations(), dtype=float)
 
 
 def _interface_groups(mdg, u_rng: dict, e_rng: dict) -> tuple[np.ndarray, np.ndarray]:

@@ -7,9 +7,10 @@ imported only when asked for). Both Krylov solvers get GMRES's keys (``gmres_res
 ``gmres_tolerance``, ``gmres_max_iterations``) and an absolute tolerance of a tenth of Newton's
 (the RMS residual tolerance in the 2-norm), so that Newton's iteration counts are unchanged.
 
-``"auto"`` stays direct at every size: the block preconditioner of ``"iterative"`` does not yet
-converge on Salt Cove within ``gmres_max_iterations`` (it falls back to the LU there,
-docs/iterative_solvers.md), so switching to it by size would only add the Krylov iterations.
+``"auto"`` stays direct at every size: the block preconditioner of ``"iterative"`` converges on
+Salt Cove in the stick regime but is 4-22x slower per Newton step than pardiso at the sizes
+where the LU fits, and it still falls back to the LU once cells open in the slip regime
+(docs/iterative_solvers.md).
 The model calls :func:`make_linear_solver` and knows nothing of the backends.
 """
 from __future__ import annotations

@@ -20,17 +20,19 @@ from below (round-off).
 :func:`~refstate_dfm.solvers.blocks.block_layout`, block upper-triangular in the order
 (mechanics + contact, flow, thermal, ...) and applied back to front:
 
-* *interface-local groups* (contact): per fracture cell its contact rows and the force balance
-  of its interface cells, in its tractions ``lambda`` and interface displacements ``u_m``
-  (6 x 6; :attr:`BlockLayout.interface_group_rows`). The group is invertible in every contact
-  state: open (``lambda = 0``), stick (the jump fixed: a saddle point of the jump constraint
-  and the wall tractions) and slip; eliminating lambda alone would need the 2 x 2 lambda block,
-  which is zero in stick. The groups are inverted (batched dense 6 x 6) and condensed onto the
-  cell displacements: ``S_u = A_uu - A_uL blockdiag(A_LL)^-1 A_Lu``.
-* *rigid-mode multipliers* (``rigid``, traction boundaries all round): augmented Lagrangian,
-  ``S_u + gamma B C`` and the multiplier block ``-1/gamma``.
-* *mechanics*: one V-cycle of pyamg smoothed aggregation on the augmented ``S_u`` (2 x 2 nodal
-  blocks, the three rigid-body modes as near-null space ``B``).
+* *contact mechanics* (u, u_m, lambda, rigid; :class:`_ContactMechanics`): per fracture cell a
+  local row transformation Q eliminates lambda exactly through the wall force balance (the
+  half-difference of the two walls' rows holds lambda with the identity) and a local column
+  transformation T changes (u_m side 1, side 2) to (wall average, jump). In the transformed
+  system the stick (and closed-normal) contact rows are constraints on the jump, eliminated
+  exactly; open cells keep their walls' own variables (lambda from the contact rows, substituted
+  into each wall's balance); slip cells keep the free tangential jump with its friction row. The
+  remaining (u, average, free jump) block is elasticity-like: one V-cycle of pyamg smoothed
+  aggregation (2 x 2 nodes, rigid-body modes of the cells and walls as near-null space, zero on
+  the jumps; an overlapping Schwarz sweep on the fracture nodes and their neighbours, forward
+  before and backward after the coarse correction, block Gauss-Seidel elsewhere). The rigid-mode
+  multipliers (traction boundaries all round) by an augmented Lagrangian, ``S + gamma C^T C`` and
+  the 3 x 3 Schur complement. The stage is ``T K~^-1 Q``, exact but for the V-cycle.
 * *flow-like blocks* (every other effect: ``flow`` (p, p_f, v_m), ``thermal`` (T, T_f, w_m)):
   the interface unknowns (v_m, w_m) condensed with their diagonal, a fixed-stress-like diagonal
   ``- diag(A_fm diag(A_mm)^-1 A_mf)`` added (the coupling to the mechanics unknowns), then one
@@ -41,7 +43,8 @@ groups and Schur complements are rebuilt (sparse products, cheap) and an AMG hie
 only when its matrix changed by more than ``amg_rebuild_tol`` (relative Frobenius norm) from the
 one it was built for; else the old hierarchy preconditions the new matrix.
 
-**Failure.** No convergence within ``max_iterations`` (or a breakdown): below
+**Failure.** No convergence within ``max_iterations`` (or a breakdown, or a restart whose true
+residual exceeds ``DIVERGED |b|``): below
 ``fallback_max_size`` unknowns the system is solved by a :class:`DirectSolver` with a warning
 (``IterativeFallbackWarning``) that gives the residual history; above it, or with
 ``fallback=False``, :class:`LinearSolverError` names the history. Never a silent step.
@@ -67,6 +70,13 @@ log = logging.getLogger(__name__)
 FALLBACK_MAX_SIZE = 300_000
 #: the smallest relative GMRES residual asked for (round-off of the equilibrated systems)
 ROUNDOFF_RTOL = 1e-13
+#: a restart whose true residual is below ROUNDOFF_BACKWARD * || |A| |x| + |b| || has converged:
+#: the residual of x is then round-off (a backward error of 1e3 eps; measured on the hard cases
+#: stick_slip_cycling, 1.2e-13 |b|, and stiffness_contrast_1e8, |b| = 9e-12 reduced to 1.8e-18,
+#: which ran to the iteration limit and the direct fallback before)
+ROUNDOFF_BACKWARD = 1e3 * np.finfo(float).eps
+#: a restart whose true residual exceeds this multiple of |b| ends the solve as failed
+DIVERGED = 1e3
 
 
 class IterativeFallbackWarning(RuntimeWarning):
@@ -111,9 +121,11 @@ class GmresResult:
 
 
 def gmres_right(matvec, precond, b: np.ndarray, *, rtol: float, atol: float = 0.0, restart: int = 40,
-                max_iterations: int = 400) -> GmresResult:
+                max_iterations: int = 400, floor=None) -> GmresResult:
     """Restarted GMRES, right-preconditioned: minimizes |b - A M y| over the Krylov space of A M,
-    x = M y. Stops when |b - A x| <= max(rtol |b|, atol) (true residual, checked at the end)."""
+    x = M y. Stops when |b - A x| <= max(rtol |b|, atol) (true residual, checked at the end), or,
+    with ``floor(x)`` (the attainable residual of x in floating point), at a restart whose true
+    residual is below it: round-off, not a failure."""
     b = np.asarray(b, dtype=np.float64)
     n = b.size
     x = np.zeros(n)
@@ -166,10 +178,10 @@ def gmres_right(matvec, precond, b: np.ndarray, *, rtol: float, atol: float = 0.
         r = b - matvec(x)
         beta = float(np.linalg.norm(r))
         hist[-1] = beta
-        if beta <= target:
+        if beta <= target or (floor is not None and np.isfinite(beta) and beta <= floor(x)):
             return GmresResult(x, True, it, hist)
-        if not np.isfinite(beta):
-            break
+        if not np.isfinite(beta) or beta > DIVERGED * bnorm:
+            break  # lost: the preconditioned operator amplifies round-off (no later restart recovers)
     return GmresResult(x, False, it, hist)
 
 
@@ -183,23 +195,33 @@ def _upper_solve(h: np.ndarray, g: np.ndarray) -> np.ndarray:
 # the block preconditioner
 # ---------------------------------------------------------------------------------------------
 MECHANICS_BLOCKS = ("mechanics", "contact")
-#: the penalty of the contact constraint rows in the condensed mechanics block, relative to
-#: the rows' diagonal (augmented Lagrangian per fracture cell; module docstring)
-PENALTY = 1.0
 
 
 class _Amg:
-    """An AMG hierarchy for matrix ``m`` (kept with the values it was built for)."""
+    """An AMG hierarchy for matrix ``m`` (kept with the values it was built for). ``patches``
+    (smoothed aggregation on 2 x 2 nodes): the nodes whose smoothing on the finest level is an
+    overlapping Schwarz sweep over their neighbourhood (the node and the nodes its rows touch,
+    exact local solves); every other node is smoothed by symmetric block Gauss-Seidel."""
 
-    def __init__(self, m: sps.csr_matrix, kind: str, nullspace: np.ndarray | None = None) -> None:
+    def __init__(self, m: sps.csr_matrix, kind: str, nullspace: np.ndarray | None = None,
+                 patches: np.ndarray | None = None) -> None:
         import pyamg
 
         self.built_for = m
         if kind == "sa":
             mb = m.tobsr(blocksize=(2, 2)) if m.shape[0] % 2 == 0 else m
-            self.ml = pyamg.smoothed_aggregation_solver(mb, B=nullspace, symmetry="nonsymmetric",
-                                                         improve_candidates=None, max_coarse=500,
-                                                         coarse_solver="pinv")
+            pre: object = ("block_gauss_seidel", {"sweep": "symmetric"})
+            post: object = pre
+            if patches is not None and patches.size and m.shape[0] % 2 == 0:
+                # forward sweep before, backward after the coarse correction (the symmetric sweep
+                # on both sides diverged on a Salt Cove system, measured: docs/iterative_solvers.md)
+                sub, ptr = _schwarz_patches(m, patches)
+                pre = [("schwarz", {"subdomain": sub, "subdomain_ptr": ptr, "sweep": "forward"}), pre]
+                post = [("schwarz", {"subdomain": sub, "subdomain_ptr": ptr, "sweep": "backward"}), post]
+            self.ml = pyamg.smoothed_aggregation_solver(
+                mb, B=nullspace, symmetry="nonsymmetric", improve_candidates=None, max_coarse=500,
+                coarse_solver="splu", smooth=("jacobi", {"omega": 4.0 / 3.0, "weighting": "local"}),
+                presmoother=pre, postsmoother=post)
         else:
             self.ml = pyamg.ruge_stuben_solver(m, strength=("classical", {"theta": 0.25}), max_coarse=500,
                                                coarse_solver="splu")
@@ -216,8 +238,261 @@ class _Amg:
         return self._pc.matvec(b)
 
 
+def _schwarz_patches(m: sps.csr_matrix, nodes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """pyamg's Schwarz subdomains (``subdomain``, ``subdomain_ptr``) on the 2 x 2 nodes of ``m``:
+    for each node in ``nodes`` the node and every node its two rows touch, for every other node
+    the node alone (both dofs)."""
+    nn = m.shape[0] // 2
+    mc = m.tocoo()
+    graph = sps.csr_matrix((np.ones(mc.nnz), (mc.row // 2, mc.col // 2)), shape=(nn, nn))
+    on = np.zeros(nn, dtype=bool)
+    on[nodes] = True
+    pat = (sps.diags(on.astype(float)) @ graph + sps.diags((~on).astype(float))).tocsr()
+    pat.sum_duplicates()
+    pat.sort_indices()
+    sub = (2 * pat.indices[:, None] + np.arange(2)[None, :]).ravel().astype(np.int32)
+    return sub, (2 * pat.indptr).astype(np.int32)
+
+
 def _sub(a: sps.csr_matrix, rows: np.ndarray, cols: np.ndarray) -> sps.csr_matrix:
     return a[rows][:, cols].tocsr()
+
+
+def _local_blocks(a: sps.csr_matrix, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    """The dense blocks ``a[rows[i]][:, cols[i]]`` of all i at once: (n, p, q)."""
+    n, p = rows.shape
+    q = cols.shape[1]
+    sub = a[rows.ravel()][:, cols.ravel()].tocoo()
+    bi, bj = sub.row // p, sub.col // q
+    on = bi == bj
+    out = np.zeros((n, p, q))
+    np.add.at(out, (bi[on], sub.row[on] % p, sub.col[on] % q), sub.data[on])
+    return out
+
+
+def _block_diagonal(blocks: np.ndarray, rows: np.ndarray, cols: np.ndarray, n: int) -> sps.csr_matrix:
+    """The n x n matrix with ``blocks[i]`` at ``(rows[i], cols[i])`` and the identity on every row
+    outside ``rows`` (its column equal to its row)."""
+    k, p, q = blocks.shape
+    r = np.broadcast_to(rows[:, :, None], (k, p, q)).ravel()
+    c = np.broadcast_to(cols[:, None, :], (k, p, q)).ravel()
+    rest = np.setdiff1d(np.arange(n), rows.ravel())
+    return sps.csr_matrix((np.concatenate([blocks.ravel(), np.ones(rest.size)]),
+                           (np.concatenate([r, rest]), np.concatenate([c, rest]))), shape=(n, n))
+
+
+class _ContactMechanics:
+    """The mechanics stage of :class:`BlockPreconditioner`: u, u_m, lambda and the rigid-mode
+    multipliers, on the rows (momentum, force_balance, contact_normal, contact_tangential,
+    rigid) and columns (u, u_m, lambda, rigid) of the system, in that order.
+
+    Per fracture cell (sides 1, 2; rotation R; ``BlockLayout.fracture_mortars``) the stage
+    transforms the system locally, ``K = Q A T``:
+
+    * columns: ``u_m1 = w - R^T j / 2``, ``u_m2 = w + R^T j / 2`` (wall average w, global frame;
+      jump j, local frame), and ``j = Y y`` (a local rotation below);
+    * rows: the force-balance rows unscaled by the solver's row equilibration (recovered from
+      their ``lambda`` entries, which are ``-R^T`` on side 1 and ``+R^T`` on side 2, eq. (4f)),
+      then their sum ``F1 + F2`` (no lambda: the rows of w) and half-difference
+      ``Delta = R (F2 - F1) / 2 = lambda + ...`` (lambda with the identity), and the contact rows
+      ``C = C_l lambda + C_j j`` with lambda eliminated exactly: ``C' = C - C_l Delta``;
+    * per cell by the singular values of its 2 x 2 ``C_l``: zero (stick, a closed normal row):
+      the rows are constraints on the jump, ``y_c = ...`` with the identity (exactly eliminated);
+      both nonzero (open): no change of variables, ``lambda = C_l^-1 (C - C_j j)`` substituted
+      into each wall's own force balance (the rows of u_m1, u_m2); one of each (slip):
+      ``Y = [c, c_perp]`` from the constraint row ``c . j`` and the friction row
+      ``-u_1 . C' / sigma_1`` for the free component.
+
+    What remains, ``(u, w, y_free)`` with the momentum, wall-sum and traction rows (sign-flipped
+    to a positive diagonal, the interface rows to unit max), is elasticity-like: one V-cycle of
+    smoothed aggregation (rigid-body modes of u and w as near-null space, 0 on the jumps),
+    augmented by ``gamma C^T C`` for the rigid-mode multipliers. The constrained jumps are
+    solved before it, lambda after it (``Delta`` rows): the stage is ``T K~^-1 Q`` with ``K~``
+    exact but for the V-cycle (measured on Salt Cove in docs/iterative_solvers.md).
+    """
+
+    def __init__(self, pc: BlockPreconditioner, a: sps.csr_matrix, old: dict, tol: float) -> None:
+        lay = pc.layout
+        self.rows = np.concatenate([pc.u_rows, pc.g_rows, pc.r_rows])
+        self.cols = np.concatenate([pc.u_cols, pc.g_cols, pc.r_cols])
+        am = _sub(a, self.rows, self.cols)
+        n, nu, nr = self.rows.size, pc.u_rows.size, pc.r_rows.size
+        self.n, self.nr = n, nr
+        nm2 = lay.cols_of("u_m").size
+        nx = nu + nm2  # the (u, u_m) columns: the elastic block
+        self.nx = nx
+        mort, rot = lay.fracture_mortars, lay.fracture_rotations
+        nf = mort.shape[0] if nm2 else 0
+        if nm2 and (nf == 0 or 4 * nf != nm2):
+            raise LinearSolverError("iterative: interface displacements without two interface cells (sides 1, 2) "
+                                    "per fracture cell (BlockLayout.fracture_mortars)")
+        has_lam = nf > 0 and "lambda" in lay.unknown_ranges and "contact_normal" in lay.equation_ranges
+        k2 = np.arange(2)
+        if nf:
+            side1 = nu + 2 * mort[:, 0:1] + k2  # (nf, 2): rows (force balance) and columns (u_m)
+            side2 = nu + 2 * mort[:, 1:2] + k2
+            walls = np.hstack([side1, side2])
+            rt = np.transpose(rot, (0, 2, 1))
+            eye = np.broadcast_to(np.eye(2), (nf, 2, 2))
+            tj = np.concatenate([-0.5 * rt, 0.5 * rt], axis=1)  # (nf, 4, 2): u_m of a jump
+            if has_lam:
+                lam = nu + nm2 + 2 * np.arange(nf)[:, None] + k2
+                crow = nu + nm2 + np.column_stack([np.arange(nf), nf + np.arange(nf)])
+                b = _local_blocks(am, walls, lam)  # (nf, 4, 2)
+                b0 = np.array([-1.0, -1.0, 1.0, 1.0])[None, :, None] * np.concatenate([rt, rt], axis=1)
+                dr = np.einsum("ikj,ikj->ik", b, b0)  # the rows' scale: b = dr b0
+                if np.any(~(np.abs(dr) > 0)):
+                    bad = np.flatnonzero(np.any(~(np.abs(dr) > 0), axis=1))[:5]
+                    raise LinearSolverError(f"iterative: force-balance rows without their contact traction "
+                                            f"(fracture cells {bad.tolist()})")
+            else:
+                dr = np.ones((nf, 4))
+            inv = 1.0 / dr
+            sig = np.concatenate([eye * inv[:, None, :2], eye * inv[:, None, 2:]], axis=2)  # (nf, 2, 4)
+            dlt = np.concatenate([-0.5 * rot * inv[:, None, :2], 0.5 * rot * inv[:, None, 2:]], axis=2)
+            y = np.broadcast_to(np.eye(2), (nf, 2, 2)).copy()
+            self.constrained = np.zeros((nf, 2), dtype=bool)
+            if has_lam:
+                cl = _local_blocks(am, crow, lam)
+                cj = _local_blocks(am, crow, walls) @ tj
+                c_prime = np.concatenate([np.zeros((nf, 2, 4)), eye], axis=2) - cl @ np.concatenate(
+                    [dlt, np.zeros((nf, 2, 2))], axis=2)  # on [F1, F2, C]
+                u_, sv, _ = np.linalg.svd(cl)
+                size = np.maximum(np.linalg.norm(cl, axis=(1, 2)), np.linalg.norm(cj, axis=(1, 2)))
+                ncon = np.sum(sv <= 1e-10 * size[:, None], axis=1)
+                p = np.zeros((nf, 2, 2))
+                two, none, one = ncon == 2, ncon == 0, ncon == 1
+                if np.any(two):
+                    det = np.linalg.det(cj[two])
+                    if np.any(~(np.abs(det) > 1e-14 * size[two] ** 2)):
+                        bad = np.flatnonzero(two)[~(np.abs(det) > 1e-14 * size[two] ** 2)][:5]
+                        raise LinearSolverError(f"iterative: contact rows singular in the jump and the traction "
+                                                f"(fracture cells {bad.tolist()})")
+                    p[two] = np.linalg.inv(cj[two])
+                    self.constrained[two] = True
+                if np.any(none):
+                    p[none] = -np.linalg.inv(cl[none])
+                if np.any(one):
+                    w_, v_, s1 = u_[one, :, 1], u_[one, :, 0], sv[one, 0]
+                    c = np.einsum("ikj,ik->ij", cj[one], w_)  # the constraint row on j: c . j
+                    cn = np.linalg.norm(c, axis=1)
+                    if np.any(~(cn > 1e-14 * size[one])):
+                        bad = np.flatnonzero(one)[~(cn > 1e-14 * size[one])][:5]
+                        raise LinearSolverError(f"iterative: a contact row without traction nor jump "
+                                                f"(fracture cells {bad.tolist()})")
+                    nc = c / cn[:, None]
+                    y[one] = np.stack([nc, np.column_stack([-nc[:, 1], nc[:, 0]])], axis=2)
+                    p[one, 0] = w_ / cn[:, None]
+                    p[one, 1] = -v_ / s1[:, None]
+                    self.constrained[one, 0] = True
+                grows = np.hstack([walls, crow])
+                qloc = np.concatenate([np.concatenate([sig, np.zeros((nf, 2, 2))], axis=2), p @ c_prime,
+                                       np.concatenate([dlt, np.zeros((nf, 2, 2))], axis=2)], axis=1)
+                if np.any(none):
+                    # no constraint (open): the walls' own variables and rows, lambda from the contact
+                    # rows, lambda = C_l^-1 (C - C_j j), substituted into each wall's force balance
+                    cli = np.linalg.inv(cl[none])
+                    qloc[none] = 0.0
+                    qloc[none, :4, :4] = np.eye(4)
+                    qloc[none, :4, 4:] = -b[none] @ cli
+                    qloc[none, 4:, 4:] = cli
+                self.lam = lam.ravel()
+                self.delta_rows = crow.ravel()
+                self.states = ncon
+            else:  # traction-free walls: the walls' own variables and rows
+                grows = walls
+                qloc = np.broadcast_to(np.eye(4), (nf, 4, 4))
+                self.lam = self.delta_rows = np.zeros(0, dtype=np.int64)
+                self.states = np.zeros(nf, dtype=np.int64)
+            tloc = np.zeros((nf, 4, 4))
+            tloc[:, :2, :2] = np.eye(2)
+            tloc[:, 2:, :2] = np.eye(2)
+            tloc[:, :, 2:] = tj @ y
+            sides = self.states == 0  # open (or no contact): no change of variables
+            tloc[sides] = np.eye(4)
+            q = _block_diagonal(qloc, grows, grows, n)
+            t = _block_diagonal(tloc, walls, walls, n)
+            con = np.sort(side2[self.constrained])
+        else:
+            q = t = sps.identity(n, format="csr")
+            con = np.zeros(0, dtype=np.int64)
+            self.lam = self.delta_rows = np.zeros(0, dtype=np.int64)
+            self.states = np.zeros(0, dtype=np.int64)
+        k = (q @ am @ t).tocsr()
+        # the elastic rows to a positive diagonal, the interface rows to unit max; constraints: identity
+        d = k.diagonal()[:nx]
+        if np.any(d == 0.0):
+            bad = np.flatnonzero(d == 0.0)[:5]
+            raise LinearSolverError(f"iterative: zero diagonal in the transformed mechanics block (rows {bad.tolist()} "
+                                    f"of momentum, force_balance)")
+        rs = np.ones(n)
+        rs[:nx] = np.sign(d)
+        if nx > nu:
+            rmax = np.asarray(abs(k[nu:nx]).max(axis=1).todense()).ravel()
+            rs[nu:nx] /= rmax
+        rs[con] = 1.0
+        scale = sps.diags(rs)
+        self.q, self.t, self.k = (scale @ q).tocsr(), t.tocsr(), (scale @ k).tocsr()
+        self.con = con
+        self.is_con = np.zeros(nx, dtype=bool)
+        self.is_con[con] = True
+        kxx = self.k[:nx][:, :nx].tocsr()
+        keep = sps.diags((~self.is_con).astype(float))
+        s_m = (keep @ kxx @ keep + sps.diags(self.is_con.astype(float))).tocsr()
+        self.k_x = self.k[:nx].tocsr()
+        self.k_delta = self.k[self.delta_rows].tocsr() if self.delta_rows.size else None
+        self.gamma = 0.0
+        if nr:
+            self.a_ur = self.k[:nx][:, n - nr:].tocsr()
+            self.a_ru = self.k[n - nr:][:, :nx].tocsr()
+            ctc = (self.a_ru.T @ self.a_ru).tocsr()
+            dc = ctc.diagonal()
+            on = dc > 0
+            self.gamma = float(np.mean(s_m.diagonal()[:nu])) / float(np.mean(dc[on])) if np.any(on) else 0.0
+            s_m = (s_m + self.gamma * ctc).tocsr()
+        s_m.sort_indices()
+        # Schwarz patches on the interface nodes (w, y) and the cell nodes their rows touch
+        intf_rows = s_m[nu:nx]
+        patches = np.unique(np.concatenate([np.arange(nu, nx), intf_rows.indices]) // 2) if nx > nu else None
+        jumps = side2[self.states > 0] if nf else None  # the jump slots (zero rigid modes)
+        self.amg = pc._amg("mechanics", s_m, "sa", self._near_null(lay, jumps), old, tol, patches)
+        if nr:
+            # the multipliers' Schur complement through the augmented block (nr x nr):
+            # x = q - Z m with q = S^-1 (f + gamma C^T g), Z = S^-1 B, (C Z) m = C q - g
+            self.z_r = np.column_stack([self.amg(np.asarray(self.a_ur[:, i].todense()).ravel()) for i in range(nr)])
+            self.k_r = np.asarray(self.a_ru @ self.z_r)
+
+    def _near_null(self, lay: BlockLayout, jumps: np.ndarray | None) -> np.ndarray:
+        """Rigid-body modes on (u, w, y): of the cell centres for u, of the wall-face centres for w
+        (the side-1 slot of each fracture cell's u_m), zero on the jumps y (the side-2 slot)."""
+        b = lay.rigid_body_modes(self.cols[:self.nx])
+        if jumps is not None:
+            b[jumps.ravel()] = 0.0
+        scale = np.abs(b).max(axis=0)
+        return b / np.where(scale > 0, scale, 1.0)
+
+    def __call__(self, r: np.ndarray) -> np.ndarray:
+        """``T K~^-1 Q r`` on the stage's rows, in its columns."""
+        rp = self.q @ r
+        nx, n, nr = self.nx, self.n, self.nr
+        w = np.zeros(n)
+        yc = rp[self.con]
+        w[self.con] = yc
+        rhs = rp[:nx] - self.k_x @ w if self.con.size else rp[:nx].copy()
+        rhs[self.con] = yc
+        if nr:
+            r_r = rp[n - nr:]
+            qv = self.amg(rhs + self.gamma * (self.a_ru.T @ r_r))
+            x_r = np.linalg.lstsq(self.k_r, self.a_ru @ qv - r_r, rcond=None)[0]
+            x = qv - self.z_r @ x_r
+            w[n - nr:] = x_r
+        else:
+            x = self.amg(rhs)
+        x[self.con] = yc
+        w[:nx] = x
+        if self.delta_rows.size:  # lambda from the Delta rows (the identity on lambda)
+            w[self.lam] = rp[self.delta_rows] - self.k_delta @ w
+        return self.t @ w
 
 
 class BlockPreconditioner:
@@ -235,7 +510,6 @@ class BlockPreconditioner:
         # ---- mechanics: u, interface groups (lambda, u_m), rigid multipliers
         self.u_rows, self.u_cols = lay.rows_of("momentum"), lay.cols_of("u")
         self.mech = self.u_cols.size > 0
-        self.stages: list[tuple] = []  # (kind, rows, cols, data) in the order of application
         mech_rows, mech_cols = self.u_rows, self.u_cols
         if self.mech:
             self._setup_mechanics(a, old, amg_rebuild_tol)
@@ -272,54 +546,21 @@ class BlockPreconditioner:
     def _setup_mechanics(self, a: sps.csr_matrix, old: dict, tol: float) -> None:
         lay = self.layout
         self.r_rows, self.r_cols = lay.rows_of("rigid"), lay.cols_of("rigid")
-        # the interface block L: force balance and contact rows, in u_m and lambda (a sparse LU:
-        # it lives on the fractures, ~6 unknowns per fracture cell, and is invertible in every
-        # contact state: open rows lambda = 0, stick and slip rows on the jump)
         self.g_rows = lay.rows_of("force_balance", "contact_normal", "contact_tangential")
         self.g_cols = lay.cols_of("u_m", "lambda")
-        a_mm = _sub(a, self.u_rows, self.u_cols)
-        dm = a_mm.diagonal()
-        self.sign = np.where(dm < 0, -1.0, 1.0)  # rows flipped to a positive diagonal for the AMG
-        s_m = (sps.diags(self.sign) @ a_mm).tocsr()
-        self.lu = None
-        if self.g_rows.size:
-            import scipy.sparse.linalg as _spla
+        if self.g_rows.size != self.g_cols.size:
+            raise LinearSolverError(f"iterative: {self.g_rows.size} interface rows (force_balance, contact) for "
+                                    f"{self.g_cols.size} interface unknowns (u_m, lambda)")
+        self.mechanics = _ContactMechanics(self, a, old, tol)
 
-            a_ll = _sub(a, self.g_rows, self.g_cols).tocsc()
-            try:
-                self.lu = _spla.splu(a_ll, permc_spec="COLAMD")
-            except RuntimeError as e:
-                raise LinearSolverError(f"iterative: the interface block (force balance, contact rows) is "
-                                        f"singular: {e}") from e
-            self.a_ml = _sub(a, self.u_rows, self.g_cols)
-            self.c_lm = _sub(a, self.g_rows, self.u_cols)
-        self.gamma = 0.0
-        if self.r_rows.size:
-            # gamma C^T C (C the constraint rows), sized to the mean diagonal: nonsingular
-            self.a_ur = (sps.diags(self.sign) @ _sub(a, self.u_rows, self.r_cols)).tocsr()
-            self.a_ru = _sub(a, self.r_rows, self.u_cols)
-            ctc = (self.a_ru.T @ self.a_ru).tocsr()
-            dc = ctc.diagonal()
-            on = dc > 0
-            self.gamma = float(np.mean(s_m.diagonal())) / float(np.mean(dc[on])) if np.any(on) else 0.0
-            s_m = (s_m + self.gamma * ctc).tocsr()
-        s_m.sort_indices()
-        b = self.layout.rigid_body_modes(self.u_cols)
-        amg = self.amg["mechanics"] = self._amg("mechanics", s_m, "sa", b, old, tol)
-        if self.r_rows.size:
-            # the multipliers' Schur complement through the augmented block (k x k):
-            # u = q - Z m with q = S^-1 (f + gamma C^T g), Z = S^-1 B, (C Z) m = C q - g
-            self.z_r = np.column_stack([amg(np.asarray(self.a_ur[:, k].todense()).ravel())
-                                        for k in range(self.r_cols.size)])
-            self.k_r = np.asarray(self.a_ru @ self.z_r)
-
-    def _amg(self, key: str, m: sps.csr_matrix, kind: str, nullspace, old: dict, tol: float) -> _Amg:
+    def _amg(self, key: str, m: sps.csr_matrix, kind: str, nullspace, old: dict, tol: float,
+             patches: np.ndarray | None = None) -> _Amg:
         prev = old.get(key)
         if prev is not None and prev.changed(m) <= tol:
             self.stats.amg_reused += 1
             return prev
         t0 = time.perf_counter()
-        out = _Amg(m, kind, nullspace)
+        out = _Amg(m, kind, nullspace, patches)
         self.stats.amg_builds += 1
         self.stats.seconds_amg += time.perf_counter() - t0
         return out
@@ -376,22 +617,7 @@ class BlockPreconditioner:
             rm = r[self.mech_rows_all].copy()
             if self.mech_coupling is not None:
                 rm -= self.mech_coupling @ x[self.other_cols]
-            nu, ng = self.u_rows.size, self.g_rows.size
-            r_u, r_g, r_r = rm[:nu], rm[nu:nu + ng], rm[nu + ng:]
-            rhs_u = r_u
-            if ng:
-                rhs_u = rhs_u - self.a_ml @ self.lu.solve(r_g)
-            rhs_u = self.sign * rhs_u
-            if r_r.size:
-                q = self.amg["mechanics"](rhs_u + self.gamma * (self.a_ru.T @ r_r))
-                x_r = np.linalg.lstsq(self.k_r, self.a_ru @ q - r_r, rcond=None)[0]
-                x_u = q - self.z_r @ x_r
-                x[self.r_cols] = x_r
-            else:
-                x_u = self.amg["mechanics"](rhs_u)
-            x[self.u_cols] = x_u
-            if ng:
-                x[self.g_cols] = self.lu.solve(r_g - self.c_lm @ x_u)
+            x[self.mech_cols_all] = self.mechanics(rm)
         return x
 
 
@@ -475,6 +701,7 @@ class IterativeSolver:
         self.stats.seconds_analysis += self.krylov.seconds_amg - amg0
         self.stats.seconds_factorization += dt - (self.krylov.seconds_amg - amg0)
         info: dict = {}
+        abs_a = abs(a)
 
         def solve(b: np.ndarray) -> np.ndarray:
             b = np.asarray(b, dtype=np.float64)
@@ -484,7 +711,9 @@ class IterativeSolver:
             nb = float(np.linalg.norm(b))
             rtol = self.tolerance if nb == 0.0 else max(min(self.tolerance, self.atol / nb if self.atol > 0
                                                                 else self.tolerance), ROUNDOFF_RTOL)
-            res = gmres_right(a.dot, pc, b, rtol=rtol, restart=self.restart, max_iterations=self.max_iterations)
+            res = gmres_right(a.dot, pc, b, rtol=rtol, restart=self.restart, max_iterations=self.max_iterations,
+                              floor=lambda x: ROUNDOFF_BACKWARD * float(np.linalg.norm(abs_a @ np.abs(x) + np.abs(b))))
+            info["rtol"] = rtol
             self.krylov.seconds_krylov += time.perf_counter() - t1
             self.krylov.iterations.append(res.iterations)
             self.krylov.last_history = res.history
@@ -493,21 +722,22 @@ class IterativeSolver:
             info["residual"] = res.history[-1] / nb if nb > 0 else 0.0
             if res.converged and np.all(np.isfinite(res.x)):
                 return res.x
-            return self._failed(a, b, res)
+            return self._failed(a, b, res, rtol)
 
         fac = Factorization("iterative", solve, info)
         self._last = (a, fac)
         return fac
 
-    def _failed(self, a: sps.csr_matrix, b: np.ndarray, res: GmresResult) -> np.ndarray:
+    def _failed(self, a: sps.csr_matrix, b: np.ndarray, res: GmresResult, rtol: float) -> np.ndarray:
         self.krylov.failures += 1
         h = res.history
         pick = h if len(h) <= 12 else h[:6] + h[-6:]
         hist = ", ".join(f"{v:.3e}" for v in pick) + ("" if len(h) <= 12 else f" ({len(h)} values)")
         nb = float(np.linalg.norm(b))
         what = (f"GMRES did not converge in {res.iterations} iterations (restart {self.restart}): relative "
-                f"residual {h[-1] / nb if nb else 0:.3e} > tolerance {self.tolerance:.1e} "
-                f"(absolute floor {self.atol:.1e}); residual history |b - A x|: {hist}")
+                f"residual {h[-1] / nb if nb else 0:.3e} > {rtol:.1e} (eta = max(min(gmres_tolerance "
+                f"{self.tolerance:.1e}, atol {self.atol:.1e} / |b|), {ROUNDOFF_RTOL:.0e})); residual history "
+                f"|b - A x|: {hist}")
         if not self.fallback or a.shape[0] > self.fallback_max_size:
             why = "fallback disabled" if not self.fallback else \
                 f"{a.shape[0]} unknowns > fallback_max_size {self.fallback_max_size}"
