@@ -211,6 +211,15 @@ def flux_norm(g: Grid, flux: np.ndarray, permeability) -> float:
     return float(np.sqrt(np.sum(g.cell_volumes / 3.0 * np.sum(sig**2, axis=(1, 2)) / K)))
 
 
+def _end_fluxes(geom, flux: np.ndarray, nc: int) -> tuple[np.ndarray, np.ndarray]:
+    """The fracture flux sigma_h at end 0 and end 1 of every cell, along end 0 -> end 1: minus the
+    outflow of end 0 through its faces, the outflow of end 1."""
+    F = np.asarray(flux, dtype=float)
+    fe, pair = geom.face_ends, np.arange(geom.num_pairs)
+    out = np.bincount(fe[:, 0], F, 2 * nc) - np.bincount(fe[pair, 1], F[pair], 2 * nc)  # outflow per end
+    return -out[0::2], out[1::2]
+
+
 def fracture_flow_indicator(fracture, geom, flux: np.ndarray, potential: np.ndarray, transmissivity, *,
                             dirichlet_potential: np.ndarray | None = None) -> np.ndarray:
     """Diffusive-flux indicator of the fracture TPFA flow per fracture cell (the 1D form of
@@ -229,13 +238,9 @@ def fracture_flow_indicator(fracture, geom, flux: np.ndarray, potential: np.ndar
     """
     nc = fracture.num_cells
     T = np.broadcast_to(np.asarray(transmissivity, dtype=float), (nc,))
-    F = np.asarray(flux, dtype=float)
-    fe = geom.face_ends
-    pair = np.arange(geom.num_pairs)
-    out = np.bincount(fe[:, 0], F, 2 * nc) - np.bincount(fe[pair, 1], F[pair], 2 * nc)  # outflow per end
+    s0, s1 = _end_fluxes(geom, flux, nc)
     d = geom.half_distance.reshape(nc, 2)
     L, sc = d.sum(axis=1), d[:, 0]
-    s0, s1 = -out[0::2], out[1::2]  # sigma_h at end 0 and end 1, along end 0 -> end 1
 
     def local(s: np.ndarray) -> np.ndarray:  # p~_c(s), s measured from end 0
         return potential - (s0 * (s - sc) + (s1 - s0) * (s**2 - sc**2) / (2.0 * L)) / T
@@ -262,10 +267,7 @@ def fracture_flux_norm(fracture, geom, flux: np.ndarray, transmissivity, factor=
     indicator; ``factor`` per cell, e.g. the density from a potential flux to a volumetric one)."""
     nc = fracture.num_cells
     T = np.broadcast_to(np.asarray(transmissivity, dtype=float), (nc,))
-    F = np.asarray(flux, dtype=float)
-    fe, pair = geom.face_ends, np.arange(geom.num_pairs)
-    out = np.bincount(fe[:, 0], F, 2 * nc) - np.bincount(fe[pair, 1], F[pair], 2 * nc)
-    s0, s1 = -out[0::2], out[1::2]
+    s0, s1 = _end_fluxes(geom, flux, nc)
     L = geom.half_distance.reshape(nc, 2).sum(axis=1)
     return float(np.sqrt(np.sum(L / 3.0 * (s0**2 + s0 * s1 + s1**2) / T * np.asarray(factor, dtype=float)**2)))
 

@@ -322,22 +322,35 @@ def fracture_transmissivity(a_hydr: AdLike) -> AdLike:
     return a_hydr * permeability_cubic(a_hydr)
 
 
+def fracture_potential_face_flux(ops: FlowOperators, fluid: Fluid, p_f: AdLike, transmissivity: AdLike, *,
+                                 fracture_bc_values: np.ndarray | None = None,
+                                 temperature: FluidTemperature | None = None) -> AdLike:
+    """``T_ij (Phi_i - Phi_j)`` per fracture face (pairs, then Dirichlet ends): in the potential
+    gravity form of the pressure potential psi(p_f) (the volumetric flux divided by the face
+    density), in the cell form of p_f with rho_c g (the volumetric flux itself); no mobility."""
+    geom = ops.fracture
+    pb = ops.fracture_values(fracture_bc_values)
+    if ops.gravity_form == "potential":
+        return face_fluxes(geom, transmissivity, fluid.potential(p_f), gravity=ops.gravity,
+                           boundary_pressure=fluid.potential(pb))
+    return face_fluxes(geom, transmissivity, p_f, gravity=ops.gravity,
+                       density=fluid.density(p_f, _T(temperature, "fracture")), boundary_pressure=pb)
+
+
 def fracture_darcy_flux(ops: FlowOperators, fluid: Fluid, p_f: AdLike, transmissivity: AdLike, *,
                         fracture_bc_values: np.ndarray | None = None,
                         temperature: FluidTemperature | None = None) -> AdLike:
     """Volumetric fracture fluxes per fracture face (pairs, then Dirichlet ends), no mobility."""
+    w = fracture_potential_face_flux(ops, fluid, p_f, transmissivity, fracture_bc_values=fracture_bc_values,
+                                     temperature=temperature)
+    if ops.gravity_form != "potential":
+        return w
     geom = ops.fracture
     pb = ops.fracture_values(fracture_bc_values)
-    if ops.gravity_form == "potential":
-        w = face_fluxes(geom, transmissivity, fluid.potential(p_f), gravity=ops.gravity,
-                        boundary_pressure=fluid.potential(pb))
-        rho = fluid.density(p_f, _T(temperature, "fracture"))
-        rho_b = fluid.density(pb, _T(temperature, "ends"))
-        rho_face = (geom.face_first_cell @ rho + geom.face_second_cell @ rho
-                    + geom.face_dirichlet_value @ rho_b) * 0.5
-        return rho_face * w
-    return face_fluxes(geom, transmissivity, p_f, gravity=ops.gravity,
-                       density=fluid.density(p_f, _T(temperature, "fracture")), boundary_pressure=pb)
+    rho = fluid.density(p_f, _T(temperature, "fracture"))
+    rho_b = fluid.density(pb, _T(temperature, "ends"))
+    rho_face = (geom.face_first_cell @ rho + geom.face_second_cell @ rho + geom.face_dirichlet_value @ rho_b) * 0.5
+    return rho_face * w
 
 
 # ---------------------------------------------------------------------------- mass fluxes
@@ -647,17 +660,16 @@ class Flow(Effect):
         pf = ev.X["p_f"].val
         pb = ops.fracture_values(model.fracture_bc)
         temp = ev.quantity("fluid_temperature") if ev.has("fluid_temperature") else None
+        w = np.asarray(_val(fracture_potential_face_flux(ops, fl, pf, T, fracture_bc_values=model.fracture_bc,
+                                                         temperature=temp)), dtype=float)
         gv = np.asarray(ops.gravity, dtype=float).reshape(2)
         rho = np.asarray(_val(fl.density(pf, _T(temp, "fracture"))), dtype=float) * np.ones(pf.size)
-        dface = np.arange(geom.num_pairs, geom.num_faces)
         xn = fr.nodes[geom.dirichlet_nodes[geom.dirichlet_index]] @ gv
         if ops.gravity_form == "potential":
             psi, psib = np.asarray(_val(fl.potential(pf)), dtype=float), np.asarray(_val(fl.potential(pb)), dtype=float)
-            w = face_fluxes(geom, T, psi, gravity=gv, boundary_pressure=psib)
             return {"flux": w, "potential": psi - fr.cell_centers @ gv, "transmissivity": T, "density": rho,
                     "dirichlet_potential": psib[geom.dirichlet_index] - xn}
-        w = face_fluxes(geom, T, pf, gravity=gv, density=rho, boundary_pressure=pb)
-        rho_d = rho[geom.face_cells[dface, 0]]
+        rho_d = rho[geom.face_cells[np.arange(geom.num_pairs, geom.num_faces), 0]]
         return {"flux": w, "potential": pf - rho * (fr.cell_centers @ gv), "transmissivity": T,
                 "density": np.ones(pf.size), "dirichlet_potential": pb[geom.dirichlet_index] - rho_d * xn}
 
