@@ -134,6 +134,30 @@ def test_run_keys_hash_the_resolved_scene() -> None:
     solver = [c for c in full.configs if c.group in acc.SOLVER_GROUPS]
     assert all(dict(c.overrides)["mesh.h_fracture"] == 16.0 for c in solver)
     assert full.reference.overrides == (("mesh.h_fracture", 2.0),)
+    tips = [dict(c.overrides) for c in full.configs if c.group == "tip_refinement"]
+    assert sorted((o["mesh.h_fracture"], o["mesh.tip_refinement"]) for o in tips) == sorted(
+        (f * s.mesh.h_fracture, t) for f in acc.TIP_FACTORS for t in acc.TIP_REFINEMENTS if t != s.mesh.tip_refinement)
+
+
+def test_adapt_group_runs_one_adaptation_step() -> None:
+    s = load_scene_text(TINY)
+    plan = acc.scene_plan(s, "tiny", ladder=(1.0, 0.5), groups=("adapt",))
+    ad = [c for c in plan.configs if c.group == "adapt"]
+    assert sorted((dict(c.overrides)["mesh.h_fracture"], c.adapt) for c in ad) == sorted(
+        (f * 8.0, q) for f in acc.ADAPT_FACTORS for q in acc.ADAPT_FRACTIONS)
+    # only the adaptation runs carry the key: the cache keys of every other run stay as they were
+    assert all(("adapt" in acc._job(plan, c)) == (c.group == "adapt") for c in plan.configs)
+    cfg = next(c for c in ad if c.adapt == 0.5 and dict(c.overrides)["mesh.h_fracture"] == 8.0)
+    start, _ = acc._run_scene(acc._job(plan, plan.configs[1]))  # the base: h_fracture 8, no adaptation
+    result, arrays = acc._run_scene(acc._job(plan, cfg))
+    info = result["adapt"]
+    assert info["remeshed"] and info["before"]["matrix_cells"] == start["cells"]
+    assert result["cells"] == info["after"]["matrix_cells"] > start["cells"]
+    assert info["after"]["estimate"] < info["before"]["estimate"]
+    assert result["status"] == "ok" and arrays["centers"].shape[0] == result["cells"]
+    # the split counts both levels' work
+    assert result["seconds"]["mesh"] > start["seconds"]["mesh"] > 0
+    assert result["seconds"]["total"] >= sum(result["seconds"][k] for k in ("mesh", "discretize", "assemble", "solve"))
 
 
 def test_cached_runs_are_not_run_again(tmp_path: Path) -> None:

@@ -508,12 +508,13 @@ class AdaptResult:
                 "after": level(self.model, self.init, self.indicators), "seconds": dict(self.seconds)}
 
 
-def adapt(scene, *, target_error: float | None = None, order: float = 2.0, gradient: float = 0.5,
-          quiet: bool = True, initialize_options: dict | None = None, on_iteration=None) -> AdaptResult:
+def adapt(scene, *, target_error: float | None = None, target_fraction: float = 0.5, order: float = 2.0,
+          gradient: float = 0.5, quiet: bool = True, initialize_options: dict | None = None,
+          on_iteration=None) -> AdaptResult:
     """Solve the scene once, compute :func:`error_indicators`, remesh once with the size field of
     :func:`size_field` (bounds ``[h_fracture / 8, h_far]``) through ``build_grid(scene,
-    size_at=...)`` and re-initialize. ``target_error`` (relative): default half the first
-    level's estimate. When the first estimate is already at most the target (or below
+    size_at=...)`` and re-initialize. ``target_error`` (relative): default ``target_fraction``
+    (one half) of the first level's estimate. When the first estimate is already at most the target (or below
     :data:`ROUNDOFF`, e.g. a uniform stress that MPSA reproduces exactly) the mesh is kept
     (``remeshed`` False)."""
     from .meshing import build_grid
@@ -529,7 +530,7 @@ def adapt(scene, *, target_error: float | None = None, order: float = 2.0, gradi
     ind0 = error_indicators(model0, init0.reference)
     eta = combined_matrix_indicator(model0.mdg, ind0)
     total = float(np.sqrt(np.sum(eta**2)))
-    target = 0.5 * total if target_error is None else float(target_error)
+    target = float(target_fraction) * total if target_error is None else float(target_error)
     if not (target > 0 and np.isfinite(target)):
         raise ValueError(f"target_error must be positive and finite, got {target_error!r}")
     t2 = time.perf_counter()

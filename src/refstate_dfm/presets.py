@@ -1,26 +1,28 @@
 """Accuracy presets ``fast | balanced | accurate`` (``[mesh] preset`` or ``--preset NAME``).
 
 A preset is a set of dotted scene overrides: the two mesh sizes, *relative to the domain size*
-L = max(width, height) of ``domain.box`` (so that they carry over to other domains), and the
-Newton and initializer tolerances. The values were picked from the measured accuracy–cost front
-of the Salt Cove study (``refstate-dfm study accuracy``, docs/accuracy_cost.md); on Salt Cove
-(L = 1000 m) they are
+L = max(width, height) of ``domain.box`` (so that they carry over to other domains), the tip
+grading (``mesh.tip_refinement``) and the Newton and initializer tolerances. The values were
+picked from the measured accuracy–cost front of the Salt Cove study (``refstate-dfm study
+accuracy``, docs/accuracy_cost.md); on Salt Cove (L = 1000 m) they are
 
-=========  ==========  =====  ================  ====================
-preset     h_fracture  h_far  newton_tolerance  initializer tolerance
-=========  ==========  =====  ================  ====================
-fast       4 m         100 m  1e-8              1e-6
-balanced   1 m         50 m   1e-10             1e-8
-accurate   0.5 m       30 m   1e-10             1e-8
-=========  ==========  =====  ================  ====================
+=========  ==========  =====  ==============  ================  ====================
+preset     h_fracture  h_far  tip_refinement  newton_tolerance  initializer tolerance
+=========  ==========  =====  ==============  ================  ====================
+fast       4 m         100 m  0.5             1e-8              1e-6
+balanced   1 m         30 m   0.3             1e-10             1e-8
+accurate   0.5 m       30 m   0.3             1e-10             1e-8
+=========  ==========  =====  ==============  ================  ====================
 
-Measured there (docs/accuracy_cost.md): ``fast`` is the cheapest run of the sweep (0.26 of
-``accurate``'s time) with 2.2–2.7x ``accurate``'s contact-traction and aperture errors and
-9–11x its u0 and pressure errors; ``balanced`` takes 0.75 of ``accurate``'s time for 1.6–3x its
-errors. A Newton tolerance of 1e-4 misses the response to an injection (no Newton iteration in
-the forward run); 1e-6 raised the pressure-change error 1.3x at 2 m, hence 1e-8 for ``fast``;
-tighter than 1e-10 only costs time. The initializer tolerance (1e-4 … 1e-10) changed neither
-the iterations nor the errors.
+Measured there (docs/accuracy_cost.md, the study run of 2026-12-17): ``fast`` is the cheapest
+run of the sweep (0.10 of ``accurate``'s time) with 2.0–2.7x ``accurate``'s contact-traction and
+aperture errors and 10–14x its u0 and pressure errors; ``balanced`` takes 0.39 of ``accurate``'s
+time for 1.2–2.8x its errors. Tips graded to 0.3 h_fracture beat the default grading (0.5) at
+1 m and 0.5 m in every error for about the same time (+2 % cells), and h_far 50 m instead of
+30 m no longer saves time. A Newton tolerance of 1e-4 misses the response to an injection (no
+Newton iteration in the forward run); 1e-6 raised the pressure-change error 1.3x at 2 m, hence
+1e-8 for ``fast``; tighter than 1e-10 only costs time. The initializer tolerance (1e-4 … 1e-10)
+changed neither the iterations nor the errors.
 
 Precedence: in a scene file, keys set explicitly next to ``[mesh] preset`` win over the preset;
 a preset given as an override (``--preset NAME``, i.e. ``mesh.preset`` in the overrides) replaces
@@ -36,14 +38,14 @@ __all__ = ["PRESETS", "RELATIVE", "ABSOLUTE", "preset_overrides", "apply_preset"
 #: mesh sizes as fractions of L = max(domain width, height)
 RELATIVE: dict[str, dict[str, float]] = {
     "fast": {"mesh.h_fracture": 4e-3, "mesh.h_far": 0.1},
-    "balanced": {"mesh.h_fracture": 1e-3, "mesh.h_far": 0.05},
+    "balanced": {"mesh.h_fracture": 1e-3, "mesh.h_far": 0.03},
     "accurate": {"mesh.h_fracture": 5e-4, "mesh.h_far": 0.03},
 }
 #: absolute (dimensionless) settings
 ABSOLUTE: dict[str, dict[str, float]] = {
-    "fast": {"solver.newton_tolerance": 1e-8, "initialization.tolerance": 1e-6},
-    "balanced": {"solver.newton_tolerance": 1e-10, "initialization.tolerance": 1e-8},
-    "accurate": {"solver.newton_tolerance": 1e-10, "initialization.tolerance": 1e-8},
+    "fast": {"mesh.tip_refinement": 0.5, "solver.newton_tolerance": 1e-8, "initialization.tolerance": 1e-6},
+    "balanced": {"mesh.tip_refinement": 0.3, "solver.newton_tolerance": 1e-10, "initialization.tolerance": 1e-8},
+    "accurate": {"mesh.tip_refinement": 0.3, "solver.newton_tolerance": 1e-10, "initialization.tolerance": 1e-8},
 }
 PRESETS: tuple[str, ...] = tuple(RELATIVE)
 

@@ -82,8 +82,15 @@ LADDER = (4.0, 2.0, 1.0, 0.5, 0.25)
 H_FAR_FACTORS = (5.0 / 3.0, 10.0 / 3.0)
 NEWTON_TOLERANCES = (1e-4, 1e-6, 1e-8, 1e-12)
 INIT_TOLERANCES = (1e-4, 1e-6, 1e-10)
-GROUPS = ("h_fracture", "h_far", "combination", "newton_tolerance", "init_tolerance", "discretization",
-          "linear_solver", "preset")
+#: tip gradings (``mesh.tip_refinement``; 1 = ungraded) swept at these factors of the base h_fracture
+TIP_REFINEMENTS = (1.0, 0.3)
+TIP_FACTORS = (2.0, 1.0, 0.5)
+#: one ``init --adapt`` step (:func:`refstate_dfm.indicators.adapt`) from these factors of the base
+#: h_fracture, to these fractions of the first level's estimate
+ADAPT_FACTORS = (2.0, 1.0)
+ADAPT_FRACTIONS = (0.5, 0.25)
+GROUPS = ("h_fracture", "h_far", "combination", "tip_refinement", "adapt", "newton_tolerance", "init_tolerance",
+          "discretization", "linear_solver", "preset")
 #: groups whose ratios are read against the default run at the solver-sweep mesh
 SOLVER_GROUPS = ("newton_tolerance", "init_tolerance", "discretization", "linear_solver")
 
@@ -101,6 +108,8 @@ class Config:
     case: str | None = None
     level: int | None = None
     options: tuple[tuple[str, Any], ...] = ()
+    #: scene runs: adapt the mesh once first, to this fraction of the first estimate (``adapt``)
+    adapt: float | None = None
 
     @property
     def kind(self) -> str:
@@ -158,6 +167,17 @@ def scene_plan(scene: Any, name: str, *, ladder: Sequence[float] = LADDER,
                 continue
             configs += [Config("combination", f"h_fracture={_fmt(h)}, h_far={_fmt(H)}",
                                (("mesh.h_fracture", h), ("mesh.h_far", H))) for H in h_far if H >= h]
+    if "tip_refinement" in groups:
+        for f in TIP_FACTORS:
+            h = round(f * hf0, 12)
+            configs += [Config("tip_refinement", f"tip_refinement={_fmt(t)}, h_fracture={_fmt(h)}",
+                               (("mesh.h_fracture", h), ("mesh.tip_refinement", t)))
+                        for t in TIP_REFINEMENTS if t != scene.mesh.tip_refinement]
+    if "adapt" in groups:
+        for f in ADAPT_FACTORS:
+            h = round(f * hf0, 12)
+            configs += [Config("adapt", f"adapt from h_fracture={_fmt(h)} to {_fmt(q)} of the estimate",
+                               (("mesh.h_fracture", h),), adapt=q) for q in ADAPT_FRACTIONS]
     hs = round(solver_factor * hf0, 12)
     at = (("mesh.h_fracture", hs),) if hs != hf0 else ()
     where = f" (h_fracture={_fmt(hs)})" if at else ""
@@ -258,7 +278,10 @@ def _job(plan: StudyPlan, cfg: Config) -> dict[str, Any]:
     if cfg.kind == "case":
         return {"kind": "case", "case": cfg.case, "level": cfg.level, "options": dict(cfg.options)}
     scene = plan.base_scene.replace(**dict(cfg.overrides)) if cfg.overrides else plan.base_scene
-    return {"kind": "scene", "scene": scene.to_dict(), "forward": plan.forward}
+    job = {"kind": "scene", "scene": scene.to_dict(), "forward": plan.forward}
+    if cfg.adapt is not None:
+        job["adapt"] = float(cfg.adapt)
+    return job
 
 
 # ============================================================================================
@@ -281,9 +304,18 @@ def _run_scene(job: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str, np.nda
     scene = scene_from_dict(job["scene"])
     fwd = job["forward"]
     t0, c0 = time.perf_counter(), time.process_time()
-    model = build(scene, quiet=True)
-    init = model.initialize()
-    acc = {"assemble": 0.0, "solve": 0.0}
+    acc = {"assemble": 0.0, "solve": 0.0, "mesh": 0.0, "discretize": 0.0}
+    adapted = None
+    if job.get("adapt") is None:
+        model = build(scene, quiet=True)
+        init = model.initialize()
+    else:  # one adaptation step; the first level's work is counted in the split
+        from ..indicators import adapt
+
+        adapted = adapt(scene, target_fraction=float(job["adapt"]))
+        model, init = adapted.model, adapted.init
+        for k in acc:
+            acc[k] += adapted.model0.timings.get(k, 0.0)
     solve_step = model.solve_step
 
     def counted(*a: Any, **k: Any) -> Any:
@@ -303,7 +335,7 @@ def _run_scene(job: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str, np.nda
     f1 = model.fields(run.reference, run.final.dx) if run is not None else None
     total, cpu = time.perf_counter() - t0, time.process_time() - c0
     t = model.timings
-    sec = {"mesh": t.get("mesh", 0.0), "discretize": t.get("discretize", 0.0),
+    sec = {"mesh": t.get("mesh", 0.0) + acc["mesh"], "discretize": t.get("discretize", 0.0) + acc["discretize"],
            "assemble": t.get("assemble", 0.0) + acc["assemble"], "solve": t.get("solve", 0.0) + acc["solve"]}
     sec["other"] = max(total - sum(sec.values()), 0.0)
     sec["total"] = total
@@ -321,6 +353,7 @@ def _run_scene(job: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str, np.nda
         "stop_reason": init.stop_reason,
         "cells": int(g.num_cells), "fracture_cells": int(fr.num_cells), "unknowns": n_unknowns,
         "h_fracture": scene.mesh.h_fracture, "h_far": scene.mesh.h_far,
+        "tip_refinement": scene.mesh.tip_refinement,
         "newton_tolerance": scene.solver.newton_tolerance, "init_tolerance": scene.initialization.tolerance,
         "discretization": scene.solver.discretization, "linear_solver": scene.solver.linear_solver,
         "backend": backend,
@@ -331,6 +364,8 @@ def _run_scene(job: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str, np.nda
         "open": last.open if last else 0, "stick": last.stick if last else 0, "slip": last.slip if last else 0,
         "injection_cell": run.injection[1] if run is not None and run.injection else None,
     }
+    if adapted is not None:
+        result["adapt"] = _jsonable(adapted.summary())
     unsplit = np.zeros((int(mdg.node_parent.max()) + 1, 2))
     unsplit[mdg.node_parent] = g.nodes
     arrays: dict[str, np.ndarray] = {
@@ -916,8 +951,8 @@ def _scene_rows(plan: StudyPlan, records: list[RunRecord], cache: Path) -> list[
         res = rec.result
         row: dict[str, Any] = {"group": rec.config.group, "label": rec.config.label, "key": rec.key,
                                "status": res.get("status"), "error": res.get("error", "")}
-        for k in ("h_fracture", "h_far", "newton_tolerance", "init_tolerance", "discretization", "linear_solver",
-                  "backend", "cells", "fracture_cells", "unknowns", "init_iterations"):
+        for k in ("h_fracture", "h_far", "tip_refinement", "newton_tolerance", "init_tolerance", "discretization",
+                  "linear_solver", "backend", "cells", "fracture_cells", "unknowns", "init_iterations"):
             row[k] = res.get(k)
         row["newton_per_iteration"] = " ".join(str(i) for i in res.get("newton_per_iteration", []))
         row["forward_newton"] = " ".join(str(i) for i in res.get("forward_newton", []))
@@ -1061,7 +1096,8 @@ def machine_description() -> dict[str, Any]:
 ERROR_LABELS = {"u0_near": "u0 near fractures", "u0_far": "u0 far from fractures",
                 "traction_n": "normal contact traction", "traction_t": "tangential contact traction",
                 "aperture": "aperture after injection", "pressure": "fracture pressure change after injection"}
-_MARKERS = {"base": "*", "h_fracture": "o", "h_far": "s", "combination": "D", "newton_tolerance": "^",
+_MARKERS = {"base": "*", "h_fracture": "o", "h_far": "s", "combination": "D", "tip_refinement": "p", "adapt": "8",
+            "newton_tolerance": "^",
             "init_tolerance": "v", "discretization": "P", "linear_solver": "X", "preset": "h"}
 
 
@@ -1240,15 +1276,19 @@ def md_ratios(rows: list[dict[str, Any]]) -> str:
     for r in rows:
         if r["status"] not in ("ok", "not_converged"):
             continue
-        against = solver_base if r["group"] in SOLVER_GROUPS else base if r["group"] == "h_far" else None
+        # a tip grading against the same h_fracture; one adaptation step against uniform refinement
+        against = (solver_base if r["group"] in SOLVER_GROUPS else base if r["group"] == "h_far"
+                   else uniq.get(r["h_fracture"]) if r["group"] == "tip_refinement"
+                   else uniq.get(r["h_fracture"] / 2) if r["group"] == "adapt" else None)
         if against is None or against["key"] == r["key"]:
             continue
         worse = [f"{ERROR_LABELS[m]} {r[f'err_{m}'] / against[f'err_{m}']:.2g}×"
-                 for m in ("aperture", "pressure", "u0_near", "u0_far", "traction_t")
+                 for m in ("aperture", "pressure", "u0_near", "u0_far", "traction_n", "traction_t")
                  if against[f"err_{m}"] and math.isfinite(r[f"err_{m}"]) and math.isfinite(against[f"err_{m}"])]
         lines.append(f"- {r['label']} instead of {against['label'].replace('base (scene as given)', 'the base')}: "
-                     f"{r['t_total'] / against['t_total']:.2f}× time, {r['peak_rss_mb'] / against['peak_rss_mb']:.2f}× "
-                     f"peak memory; errors " + ", ".join(worse) + " of its errors.")
+                     f"{r['t_total'] / against['t_total']:.2f}× time, {r['cells'] / against['cells']:.2f}× cells, "
+                     f"{r['peak_rss_mb'] / against['peak_rss_mb']:.2f}× peak memory; errors " + ", ".join(worse)
+                     + " of its errors.")
     return "\n".join(lines)
 
 
@@ -1273,7 +1313,8 @@ def md_presets(rows: list[dict[str, Any]]) -> str:
     from ..presets import ABSOLUTE, PRESETS, RELATIVE
 
     pre = {r["label"].split()[-1]: r for r in rows if r["group"] == "preset"}
-    head = ["preset", "h_fracture", "h_far", "Newton tol.", "init tol.", "cells", "time [s]", "time / accurate",
+    head = ["preset", "h_fracture", "h_far", "tip ref.", "Newton tol.", "init tol.", "cells", "time [s]",
+            "time / accurate",
             *(f"e {m} (/ accurate)" for m in ERRORS)]
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     acc = pre.get("accurate")
@@ -1284,7 +1325,8 @@ def md_presets(rows: list[dict[str, Any]]) -> str:
         setting = [name,
                    f"{rel['mesh.h_fracture']:g} L" + (f" = {_fmt(r['h_fracture'])} m" if r and r["h_fracture"] else ""),
                    f"{rel['mesh.h_far']:g} L" + (f" = {_fmt(r['h_far'])} m" if r and r["h_far"] else ""),
-                   _fmt(ab["solver.newton_tolerance"]), _fmt(ab["initialization.tolerance"])]
+                   _fmt(ab["mesh.tip_refinement"]), _fmt(ab["solver.newton_tolerance"]),
+                   _fmt(ab["initialization.tolerance"])]
         if r is None or r["status"] not in ("ok", "not_converged"):
             lines.append("| " + " | ".join(setting) + " | not measured |" + " |" * (len(head) - 6))
             continue

@@ -24,8 +24,8 @@ the closed forms in :mod:`refstate_dfm.verification.analytic`):
   (frictional slip, Phan et al. 2003; :func:`~refstate_dfm.verification.problems.solve_compression_crack`),
   level = a/h (2 level fracture cells without refinement), centred crack. Errors ``slip`` (tips'
   outer 10 % excluded) and ``slip_tips`` (all cells). Option ``tip_refinement``: the mesher's
-  radical tip grading ratio (1.0: none, the ``[mesh]`` default; 0.05 measured in
-  docs/verification.md).
+  radical tip grading ratio (1.0: none, the case's default; the ``[mesh]`` default is 0.5 since
+  issue 18; 0.05 measured in docs/verification.md).
 
 ``linear_solver`` everywhere: the direct backend of :mod:`refstate_dfm.solvers.linear`
 (``"scipy"`` SuperLU, ``"pardiso"`` MKL; for the cracks also ``"auto"``, pardiso from 10^4
