@@ -143,11 +143,12 @@ def test_adapt_group_runs_one_adaptation_step() -> None:
     s = load_scene_text(TINY)
     plan = acc.scene_plan(s, "tiny", ladder=(1.0, 0.5), groups=("adapt",))
     ad = [c for c in plan.configs if c.group == "adapt"]
-    assert sorted((dict(c.overrides)["mesh.h_fracture"], c.adapt) for c in ad) == sorted(
-        (f * 8.0, q) for f in acc.ADAPT_FACTORS for q in acc.ADAPT_FRACTIONS)
+    assert sorted((dict(c.overrides)["mesh.h_fracture"], c.adapt, c.adapt_weights) for c in ad) == sorted(
+        (f * 8.0, q, w) for f in acc.ADAPT_FACTORS for q in acc.ADAPT_FRACTIONS
+        for w in ((), (("fracture_mechanics", acc.ADAPT_FRACTURE_WEIGHT),)))
     # only the adaptation runs carry the key: the cache keys of every other run stay as they were
     assert all(("adapt" in acc._job(plan, c)) == (c.group == "adapt") for c in plan.configs)
-    cfg = next(c for c in ad if c.adapt == 0.5 and dict(c.overrides)["mesh.h_fracture"] == 8.0)
+    cfg = next(c for c in ad if c.adapt == 0.5 and dict(c.overrides)["mesh.h_fracture"] == 8.0 and not c.adapt_weights)
     start, _ = acc._run_scene(acc._job(plan, plan.configs[1]))  # the base: h_fracture 8, no adaptation
     result, arrays = acc._run_scene(acc._job(plan, cfg))
     info = result["adapt"]

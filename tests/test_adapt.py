@@ -115,3 +115,26 @@ def test_adapt_keeps_a_mesh_that_meets_the_target(tmp_path):
     kept = adapt(load_scene(p), target_error=1.0)
     assert not kept.remeshed and kept.model is kept.model0
     assert kept.summary()["after"] == kept.summary()["before"]
+
+
+def test_adapt_weights_steer_the_refinement_to_the_fractures(tmp_path):
+    """Weights act on the size field only: with the matrix blocks weighted out, the step refines
+    for the fracture indicators, fewer new matrix cells per new fracture cell than the plain step
+    (measured on this flow scene: 928 / 32 = 29 plain, 290 / 24 = 12 fracture-driven)."""
+    from refstate_dfm.scene import load_scene
+
+    p = tmp_path / "flow.toml"
+    p.write_text(FLOW_SCENE)
+    scene = load_scene(p)
+    with pytest.raises(ValueError, match="fracture_mechanic"):
+        adapt(scene, weights={"fracture_mechanic": 10.0})
+    with pytest.raises(ValueError, match="non-negative"):
+        adapt(scene, weights={"flow": -1.0})
+    plain = adapt(scene).summary()
+    frac = adapt(scene, weights={"mechanics": 0.0, "flow": 0.0}).summary()
+    assert frac["weights"] == {"mechanics": 0.0, "flow": 0.0} and plain["weights"] == {}
+    assert frac["before"] == plain["before"]  # the same first level
+    assert frac["after"]["fracture_cells"] > frac["before"]["fracture_cells"]
+    grown = [(s["after"]["matrix_cells"] - s["before"]["matrix_cells"]) /
+             (s["after"]["fracture_cells"] - s["before"]["fracture_cells"]) for s in (plain, frac)]
+    assert grown[1] < 0.6 * grown[0]

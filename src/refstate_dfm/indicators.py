@@ -43,7 +43,7 @@ the exact stress error and an optional size field (the effectivity and adapt stu
 from __future__ import annotations
 
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -495,6 +495,8 @@ class AdaptResult:
     seconds: dict[str, float] = field(default_factory=dict)
     #: False when the first level already met the target (or its estimate is at round-off)
     remeshed: bool = True
+    #: the factors of the indicator blocks in the size field (``adapt(weights=...)``; others 1)
+    weights: dict[str, float] = field(default_factory=dict)
 
     def summary(self) -> dict[str, Any]:
         """The ``adapt`` block of summary.json."""
@@ -503,19 +505,22 @@ class AdaptResult:
                     "fracture_cells": int(model.mdg.fracture.num_cells),
                     "converged": bool(init.converged), "error_indicators": indicator_summary(ind),
                     "estimate": float(np.sqrt(sum(np.sum(np.asarray(v) ** 2) for v in ind.values())))}
-        return {"target_error": self.target_error, "remeshed": self.remeshed,
+        return {"target_error": self.target_error, "remeshed": self.remeshed, "weights": dict(self.weights),
                 "before": level(self.model0, self.init0, self.indicators0),
                 "after": level(self.model, self.init, self.indicators), "seconds": dict(self.seconds)}
 
 
 def adapt(scene, *, target_error: float | None = None, target_fraction: float = 0.5, order: float = 2.0,
-          gradient: float = 0.5, quiet: bool = True, initialize_options: dict | None = None,
-          on_iteration=None) -> AdaptResult:
+          gradient: float = 0.5, weights: Mapping[str, float] | None = None, quiet: bool = True,
+          initialize_options: dict | None = None, on_iteration=None) -> AdaptResult:
     """Solve the scene once, compute :func:`error_indicators`, remesh once with the size field of
     :func:`size_field` (bounds ``[h_fracture / 8, h_far]``) through ``build_grid(scene,
     size_at=...)`` and re-initialize. ``target_error`` (relative): default ``target_fraction``
-    (one half) of the first level's estimate. When the first estimate is already at most the target (or below
-    :data:`ROUNDOFF`, e.g. a uniform stress that MPSA reproduces exactly) the mesh is kept
+    (one half) of the first level's estimate. ``weights``: a factor per indicator block (e.g.
+    ``{"fracture_mechanics": 10}`` to refine for the contact tractions rather than the matrix
+    stress; default 1 each) applied before the blocks are combined; the estimate and the target
+    are of the weighted indicator. When the first estimate is already at most the target (or
+    below :data:`ROUNDOFF`, e.g. a uniform stress that MPSA reproduces exactly) the mesh is kept
     (``remeshed`` False)."""
     from .meshing import build_grid
     from .model import build
@@ -528,7 +533,13 @@ def adapt(scene, *, target_error: float | None = None, target_fraction: float = 
     init0 = model0.initialize(**opts)
     t1 = time.perf_counter()
     ind0 = error_indicators(model0, init0.reference)
-    eta = combined_matrix_indicator(model0.mdg, ind0)
+    w = dict(weights or {})
+    unknown = sorted(set(w) - set(ind0))
+    if unknown:
+        raise ValueError(f"weights: no indicator block {unknown}; the blocks are {sorted(ind0)}")
+    if not all(np.isfinite(float(v)) and float(v) >= 0 for v in w.values()):
+        raise ValueError(f"weights must be finite and non-negative, got {w}")
+    eta = combined_matrix_indicator(model0.mdg, {k: float(w.get(k, 1.0)) * np.asarray(v) for k, v in ind0.items()})
     total = float(np.sqrt(np.sum(eta**2)))
     target = float(target_fraction) * total if target_error is None else float(target_error)
     if not (target > 0 and np.isfinite(target)):
@@ -537,7 +548,7 @@ def adapt(scene, *, target_error: float | None = None, target_fraction: float = 
     if total <= max(target, ROUNDOFF):  # nothing to refine: the first level is the result
         return AdaptResult(model0, init0, model0, init0, ind0, ind0, target, None,
                            {"first_solve": t1 - t0, "indicators": t2 - t1, "remesh": 0.0, "second_solve": 0.0,
-                            "total": t2 - t0}, remeshed=False)
+                            "total": t2 - t0}, remeshed=False, weights=w)
     m = scene.mesh
     size, _ = size_field(model0.mdg.matrix, eta, target, scene.domain.box, order=order,
                          h_min=m.h_fracture / 8.0, h_max=m.h_far, gradient=gradient)
@@ -552,7 +563,7 @@ def adapt(scene, *, target_error: float | None = None, target_fraction: float = 
     t5 = time.perf_counter()
     return AdaptResult(model0, init0, model, init, ind0, ind, target, size,
                        {"first_solve": t1 - t0, "indicators": (t2 - t1) + (t5 - t4), "remesh": t3 - t2,
-                        "second_solve": t4 - t3, "total": t5 - t0})
+                        "second_solve": t4 - t3, "total": t5 - t0}, weights=w)
 
 
 # ---------------------------------------------------------------------------- two-level

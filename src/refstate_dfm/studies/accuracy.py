@@ -89,6 +89,8 @@ TIP_FACTORS = (2.0, 1.0, 0.5)
 #: h_fracture, to these fractions of the first level's estimate
 ADAPT_FACTORS = (2.0, 1.0)
 ADAPT_FRACTIONS = (0.5, 0.25)
+#: the same step with the fracture-mechanics indicator weighted by this factor (``adapt(weights=)``)
+ADAPT_FRACTURE_WEIGHT = 10.0
 GROUPS = ("h_fracture", "h_far", "combination", "tip_refinement", "adapt", "newton_tolerance", "init_tolerance",
           "discretization", "linear_solver", "preset")
 #: groups whose ratios are read against the default run at the solver-sweep mesh
@@ -108,8 +110,10 @@ class Config:
     case: str | None = None
     level: int | None = None
     options: tuple[tuple[str, Any], ...] = ()
-    #: scene runs: adapt the mesh once first, to this fraction of the first estimate (``adapt``)
+    #: scene runs: adapt the mesh once first, to this fraction of the first estimate (``adapt``),
+    #: with these indicator weights
     adapt: float | None = None
+    adapt_weights: tuple[tuple[str, float], ...] = ()
 
     @property
     def kind(self) -> str:
@@ -178,6 +182,10 @@ def scene_plan(scene: Any, name: str, *, ladder: Sequence[float] = LADDER,
             h = round(f * hf0, 12)
             configs += [Config("adapt", f"adapt from h_fracture={_fmt(h)} to {_fmt(q)} of the estimate",
                                (("mesh.h_fracture", h),), adapt=q) for q in ADAPT_FRACTIONS]
+            w = ADAPT_FRACTURE_WEIGHT
+            configs += [Config("adapt", f"adapt from h_fracture={_fmt(h)} to {_fmt(q)} of the estimate, "
+                               f"fracture_mechanics x{_fmt(w)}", (("mesh.h_fracture", h),), adapt=q,
+                               adapt_weights=(("fracture_mechanics", w),)) for q in ADAPT_FRACTIONS]
     hs = round(solver_factor * hf0, 12)
     at = (("mesh.h_fracture", hs),) if hs != hf0 else ()
     where = f" (h_fracture={_fmt(hs)})" if at else ""
@@ -281,6 +289,8 @@ def _job(plan: StudyPlan, cfg: Config) -> dict[str, Any]:
     job = {"kind": "scene", "scene": scene.to_dict(), "forward": plan.forward}
     if cfg.adapt is not None:
         job["adapt"] = float(cfg.adapt)
+        if cfg.adapt_weights:
+            job["adapt_weights"] = dict(cfg.adapt_weights)
     return job
 
 
@@ -312,7 +322,7 @@ def _run_scene(job: Mapping[str, Any]) -> tuple[dict[str, Any], dict[str, np.nda
     else:  # one adaptation step; the first level's work is counted in the split
         from ..indicators import adapt
 
-        adapted = adapt(scene, target_fraction=float(job["adapt"]))
+        adapted = adapt(scene, target_fraction=float(job["adapt"]), weights=job.get("adapt_weights"))
         model, init = adapted.model, adapted.init
         for k in acc:
             acc[k] += adapted.model0.timings.get(k, 0.0)
