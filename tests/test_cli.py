@@ -347,3 +347,21 @@ def test_init_adapt_writes_both_levels_and_indicator_fields(tiny, tmp_path, caps
     assert "error_indicator_mechanics" in f.cell_data
     assert cli.main(["init", str(tiny), "--target-error", "0.1"]) == 2
     assert capsys.readouterr().err.strip() == "refstate-dfm: error: --target-error needs --adapt"
+
+
+def test_init_adapt_weight(tiny, tmp_path, capsys):
+    """``--adapt-weight BLOCK=W`` reaches ``indicators.adapt(weights=...)`` and the summary; a bad
+    value, a block the scene has not and the option without ``--adapt`` are errors naming it."""
+    code = cli.main(["init", str(tiny), "--adapt", "--adapt-weight", "fracture_mechanics=10", "--json",
+                     "--out", str(tmp_path / "w"), "--set", "loads.stress=[-1.0e6, -5.0e6, 0.0]"])
+    captured = capsys.readouterr()
+    assert code == 0, captured.err
+    assert json.loads(captured.out)["adapt"]["weights"] == {"fracture_mechanics": 10.0}
+    for bad, msg in ((["--adapt", "--adapt-weight", "fracture_mechanics"], "expects BLOCK=W"),
+                     (["--adapt", "--adapt-weight", "flow=-1"], "expects BLOCK=W"),
+                     (["--adapt", "--adapt-weight", "stress=2"], "no indicator block ['stress']"),
+                     (["--adapt-weight", "flow=2"], "--adapt-weight needs --adapt")):
+        assert cli.main(["init", str(tiny), *bad, "--out", str(tmp_path / "bad")]) == 2
+        err = capsys.readouterr().err
+        assert msg in err and "--adapt-weight" in err, err
+    assert not (tmp_path / "bad").exists()

@@ -207,7 +207,11 @@ def _init_job(scene: Scene, args: argparse.Namespace, extra: dict[str, Any], for
         adapted = None
         if getattr(args, "adapt", False):  # solve, indicators, remesh once, re-initialize (indicators.adapt)
             with _iteration_display(show, scene.initialization.max_iterations) as on_iteration:
-                adapted = adapt(scene, target_error=args.target_error, on_iteration=on_iteration)
+                try:
+                    adapted = adapt(scene, target_error=args.target_error, weights=args.adapt_weights,
+                                    on_iteration=on_iteration)
+                except ValueError as e:  # a weight naming no indicator block of the scene
+                    raise CLIError(f"--adapt-weight: {e}") from e
             model, init, indicators = adapted.model, adapted.init, adapted.indicators
         else:
             model = build(scene, quiet=True)
@@ -361,7 +365,25 @@ def _cmd_mesh(args: argparse.Namespace) -> int:
     return 0
 
 
+def _adapt_weights(items: Sequence[str] | None) -> dict[str, float]:
+    """``--adapt-weight BLOCK=W`` (repeatable) as {block: weight}."""
+    out: dict[str, float] = {}
+    for item in items or ():
+        name, sep, value = item.partition("=")
+        try:
+            w = float(value)
+        except ValueError:
+            w = float("nan")
+        if not sep or not name.strip() or not (np.isfinite(w) and w >= 0):
+            raise CLIError(f"--adapt-weight expects BLOCK=W with W a non-negative number, got {item!r}")
+        out[name.strip()] = w
+    return out
+
+
 def _cmd_init_or_run(args: argparse.Namespace) -> int:
+    if getattr(args, "adapt_weight", None) and not getattr(args, "adapt", False):
+        raise CLIError("--adapt-weight needs --adapt")
+    args.adapt_weights = _adapt_weights(getattr(args, "adapt_weight", None))
     if getattr(args, "target_error", None) is not None:
         if not getattr(args, "adapt", False):
             raise CLIError("--target-error needs --adapt")
@@ -536,6 +558,10 @@ def build_parser() -> argparse.ArgumentParser:
             p.add_argument("--target-error", type=float, default=None, metavar="E",
                            help="with --adapt: the relative error estimate to aim for (default: half the "
                                 "first level's estimate)")
+            p.add_argument("--adapt-weight", action="append", default=None, metavar="BLOCK=W",
+                           help="with --adapt: weight an indicator block (mechanics, fracture_mechanics, flow, "
+                                "fracture_flow) in the size field, e.g. fracture_mechanics=10 to refine for the "
+                                "contact tractions; repeatable")
         common(p, None)
         p.set_defaults(func=_cmd_init_or_run)
 

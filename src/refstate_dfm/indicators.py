@@ -341,6 +341,13 @@ def error_indicators(model, ref, dx: np.ndarray | None = None, *, relative: bool
     return out
 
 
+def indicator_blocks(model) -> tuple[str, ...]:
+    """The indicator blocks :func:`error_indicators` gives for ``model`` (by its effects)."""
+    frac = bool(model.has_fractures)
+    return tuple(name for name, on in (("mechanics", model.mech), ("fracture_mechanics", model.mech and frac),
+                                       ("flow", model.flow), ("fracture_flow", model.flow and frac)) if on)
+
+
 def _fracture_flow(model, ref, dx, relative: bool) -> np.ndarray:
     """The fracture-flow indicator of the state, in the units of ||T^{-1/2} q|| (q the volumetric
     flux per unit mobility); relative: divided by that norm of the fracture flux, floored like
@@ -530,15 +537,16 @@ def adapt(scene, *, target_error: float | None = None, target_fraction: float = 
         opts["on_iteration"] = on_iteration
     t0 = time.perf_counter()
     model0 = build(scene, quiet=quiet)
+    w = {str(k): float(v) for k, v in (weights or {}).items()}
+    blocks = indicator_blocks(model0)
+    unknown = sorted(set(w) - set(blocks))
+    if unknown:
+        raise ValueError(f"weights: no indicator block {unknown} in this scene; its blocks are {list(blocks)}")
+    if not all(np.isfinite(v) and v >= 0 for v in w.values()):
+        raise ValueError(f"weights must be finite and non-negative, got {w}")
     init0 = model0.initialize(**opts)
     t1 = time.perf_counter()
     ind0 = error_indicators(model0, init0.reference)
-    w = dict(weights or {})
-    unknown = sorted(set(w) - set(ind0))
-    if unknown:
-        raise ValueError(f"weights: no indicator block {unknown}; the blocks are {sorted(ind0)}")
-    if not all(np.isfinite(float(v)) and float(v) >= 0 for v in w.values()):
-        raise ValueError(f"weights must be finite and non-negative, got {w}")
     eta = combined_matrix_indicator(model0.mdg, {k: float(w.get(k, 1.0)) * np.asarray(v) for k, v in ind0.items()})
     total = float(np.sqrt(np.sum(eta**2)))
     target = float(target_fraction) * total if target_error is None else float(target_error)
