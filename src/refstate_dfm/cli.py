@@ -202,7 +202,7 @@ def _init_job(scene: Scene, args: argparse.Namespace, extra: dict[str, Any], for
     show = sys.stderr.isatty() and not args.json
     t0 = time.perf_counter()
     with _stdout_to_stderr(args.json):
-        from .indicators import adapt, error_indicators
+        from .indicators import WeightsError, adapt, error_indicators
 
         adapted = None
         if getattr(args, "adapt", False):  # solve, indicators, remesh once, re-initialize (indicators.adapt)
@@ -210,7 +210,7 @@ def _init_job(scene: Scene, args: argparse.Namespace, extra: dict[str, Any], for
                 try:
                     adapted = adapt(scene, target_error=args.target_error, weights=args.adapt_weights,
                                     on_iteration=on_iteration)
-                except ValueError as e:  # a weight naming no indicator block of the scene
+                except WeightsError as e:  # a weight naming no indicator block of the scene
                     raise CLIError(f"--adapt-weight: {e}") from e
             model, init, indicators = adapted.model, adapted.init, adapted.indicators
         else:

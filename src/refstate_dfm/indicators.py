@@ -49,6 +49,7 @@ from typing import Any
 
 import numpy as np
 
+from .errors import InputError
 from .grids.grid import Grid
 
 __all__ = ["flow_indicator", "stress_jump_indicator", "error_indicators", "indicator_summary", "SizeField",
@@ -341,6 +342,11 @@ def error_indicators(model, ref, dx: np.ndarray | None = None, *, relative: bool
     return out
 
 
+class WeightsError(InputError):
+    """``adapt(weights=...)`` names a block the scene's indicators do not have, or a weight that
+    is negative or not finite."""
+
+
 def indicator_blocks(model) -> tuple[str, ...]:
     """The indicator blocks :func:`error_indicators` gives for ``model`` (by its effects)."""
     frac = bool(model.has_fractures)
@@ -541,9 +547,9 @@ def adapt(scene, *, target_error: float | None = None, target_fraction: float = 
     blocks = indicator_blocks(model0)
     unknown = sorted(set(w) - set(blocks))
     if unknown:
-        raise ValueError(f"weights: no indicator block {unknown} in this scene; its blocks are {list(blocks)}")
+        raise WeightsError(f"weights: no indicator block {unknown} in this scene; its blocks are {list(blocks)}")
     if not all(np.isfinite(v) and v >= 0 for v in w.values()):
-        raise ValueError(f"weights must be finite and non-negative, got {w}")
+        raise WeightsError(f"weights must be finite and non-negative, got {w}")
     init0 = model0.initialize(**opts)
     t1 = time.perf_counter()
     ind0 = error_indicators(model0, init0.reference)

@@ -1107,8 +1107,7 @@ ERROR_LABELS = {"u0_near": "u0 near fractures", "u0_far": "u0 far from fractures
                 "traction_n": "normal contact traction", "traction_t": "tangential contact traction",
                 "aperture": "aperture after injection", "pressure": "fracture pressure change after injection"}
 _MARKERS = {"base": "*", "h_fracture": "o", "h_far": "s", "combination": "D", "tip_refinement": "p", "adapt": "8",
-            "newton_tolerance": "^",
-            "init_tolerance": "v", "discretization": "P", "linear_solver": "X", "preset": "h"}
+            "newton_tolerance": "^", "init_tolerance": "v", "discretization": "P", "linear_solver": "X", "preset": "h"}
 
 
 def plot_scene(rows: list[dict[str, Any]], out_dir: Path, name: str) -> list[Path]:
