@@ -1,7 +1,7 @@
 """Salt Cove initializer at two sizes: wall time split, cost in factorizations, peak memory.
 
     python benchmarks/salt_cove_init.py [--sizes small large paper] [--repeat 3] [--lu-repeat 3]
-                                        [--path-dependence]
+                                        [--path-dependence] [--coarse-predictor 0 2]
 
 Sizes (h_fracture, h_far) are chosen to hit the cell counts of the issue's reference runs:
 ``small`` ~7.5k matrix / 0.9k fracture cells, ``large`` ~34k / 1.6k (1 m / 10.8 m); ``paper``
@@ -16,7 +16,11 @@ time) and peak resident memory (after the initialization, before the extra facto
 ``--path-dependence`` it also runs the friction histories 0.0 and 0.5 restored to 0.6 after
 three iterations and prints the far-field (> 100 m from any fracture) and near-fracture
 (< 10 m) differences of u0 against the constant-friction run. Absolute times depend on the
-machine; read the ratios. Not a test.
+machine; read the ratios. ``--coarse-predictor``: the values of
+``initialization.coarse_predictor`` to run at each size (0: the plain start; 2: the nested start
+from the 2x coarser mesh, whose cells, Newton iterations, factorizations and seconds are printed,
+its seconds inside the initializer's); with several values the runs alternate in one process.
+Not a test.
 """
 from __future__ import annotations
 
@@ -36,8 +40,8 @@ from refstate_dfm.initialization.fixed_point import factorization_seconds
 SIZES = {"small": (2.0, 60.0), "large": (1.0, 10.8), "paper": (1.0, 30.0)}
 
 
-def run(hf: float, hfar: float, schedule: list[float] | None = None):
-    over = {"mesh.h_fracture": hf, "mesh.h_far": hfar}
+def run(hf: float, hfar: float, schedule: list[float] | None = None, coarse: float = 0.0):
+    over = {"mesh.h_fracture": hf, "mesh.h_far": hfar, "initialization.coarse_predictor": coarse}
     scene, _ = demo_scene(over)
     t0 = time.perf_counter()
     model = rd.build(scene)
@@ -70,10 +74,16 @@ def report(name: str, model, init, total: float, lu: float, rss_mb: float) -> No
     print(f"  open/stick/slip of the last iteration: {init.history[-1].open}/{init.history[-1].stick}/"
           f"{init.history[-1].slip}")
     print(f"  peak resident memory {rss_mb:.0f} MB (after the initialization)")
+    cs = init.coarse_start
+    if cs is not None:
+        print(f"  nested start (coarse_predictor {cs.factor:g}): {cs.matrix_cells} matrix / {cs.fracture_cells} "
+              f"fracture cells, {cs.newton_iterations} Newton iterations, {cs.factorizations} factorizations, "
+              f"build {cs.seconds_build:.2f} s + step {cs.seconds_step:.2f} s (in the initializer's seconds)"
+              + (f"; failed: {cs.failure}" if cs.failure else ""))
 
 
-def measure(name: str, hf: float, hfar: float, lu_repeat: int) -> tuple[float, float]:
-    model, init, total = run(hf, hfar)
+def measure(name: str, hf: float, hfar: float, lu_repeat: int, coarse: float = 0.0) -> tuple[float, float]:
+    model, init, total = run(hf, hfar, coarse=coarse)
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     lu = factorization_seconds(model, init.reference, repeat=lu_repeat)
     report(name, model, init, total, lu, rss)
@@ -109,15 +119,21 @@ def main() -> None:
     ap.add_argument("--repeat", type=int, default=1, help="initializations per size (fresh models)")
     ap.add_argument("--lu-repeat", type=int, default=3, help="timed factorizations at X0 (fastest kept)")
     ap.add_argument("--path-dependence", action="store_true")
+    ap.add_argument("--coarse-predictor", nargs="+", type=float, default=[0.0],
+                    help="initialization.coarse_predictor values to run (0: plain start)")
     args = ap.parse_args()
     print(f"# machine: {platform.machine()} {platform.processor()}, {os.cpu_count()} cpus, "
           f"python {platform.python_version()}; {_load()}")
     for name in args.sizes:
-        runs = [measure(name, *SIZES[name], args.lu_repeat) for _ in range(max(1, args.repeat))]
-        if len(runs) > 1:
-            best, lu = min(r[0] for r in runs), min(r[1] for r in runs)
-            print(f"  [{name}] fastest of {len(runs)}: initializer {best:.2f} s, factorization {lu:.2f} s, "
-                  f"cost {best / lu:.2f} LU-equivalents")
+        runs: dict[float, list[tuple[float, float]]] = {c: [] for c in args.coarse_predictor}
+        for _ in range(max(1, args.repeat)):  # alternating the variants
+            for c in args.coarse_predictor:
+                runs[c].append(measure(f"{name}, coarse_predictor {c:g}", *SIZES[name], args.lu_repeat, c))
+        for c, rs in runs.items():
+            if len(rs) > 1:
+                best, lu = min(r[0] for r in rs), min(r[1] for r in rs)
+                print(f"  [{name}, coarse_predictor {c:g}] fastest of {len(rs)}: initializer {best:.2f} s, "
+                      f"factorization {lu:.2f} s, cost {best / lu:.2f} LU-equivalents")
         if args.path_dependence:
             path_dependence(*SIZES[name])
 

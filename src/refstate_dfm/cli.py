@@ -325,6 +325,11 @@ def _print_init_block(summary: dict[str, Any]) -> None:
     for it in summary["iterations"]:
         print(f"  it {it.get('iteration', '')}  increment {it['increment_norm']:.3e}  Newton {it['newton_iterations']}"
               f"  open/stick/slip {it['open']}/{it['stick']}/{it['slip']}  {it['seconds']:.2f} s")
+    cs = summary.get("coarse_start")
+    if cs:  # initialization.coarse_predictor
+        print(f"  nested start (coarse_predictor {cs['factor']:g}): " + (
+            f"failed, started plainly: {cs['failure']}" if cs["failure"] else
+            f"{cs['matrix_cells']} coarse cells, Newton {cs['newton_iterations']}, {cs['seconds']:.2f} s (in it 1)"))
     fr = summary["fracture"]
     for key in ("aperture_mech", "aperture_hydr"):
         v = fr[key]

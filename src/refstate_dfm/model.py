@@ -417,6 +417,34 @@ class Model:
             hook(self, parts, ref, prev, params)
         return self.unknowns.join(parts)
 
+    def coarsened(self, factor: float) -> Model:
+        """The model of this scene meshed ``factor`` times coarser (``mesh.h_fracture`` and
+        ``mesh.h_far`` times ``factor``; the nested start, ``initialization/coarse.py``).
+        Raises :class:`SceneError` for a model built from a given grid (no scene mesh to coarsen)."""
+        if self.mesh_report is None:
+            raise SceneError("initialization.coarse_predictor: this model was built from a given grid, "
+                             "not meshed from its scene, so it has no coarser mesh; set it to 0",
+                             key="initialization.coarse_predictor")
+        mesh = replace(self.scene.mesh, h_fracture=self.scene.mesh.h_fracture * factor,
+                       h_far=self.scene.mesh.h_far * factor)
+        return build(replace(self.scene, mesh=mesh))
+
+    def transferred(self, guess: np.ndarray, source: Model, source_dx: np.ndarray) -> np.ndarray:
+        """``guess`` with the state ``source_dx`` of ``source`` (the same scene on another mesh)
+        carried over by the effects' ``transfer`` hooks (``transfer(model, guess, source,
+        source_dx, fracture_map)``; the fracture cells mapped by
+        :func:`~refstate_dfm.grids.mdgrid.fracture_cell_map`)."""
+        from .grids.mdgrid import fracture_cell_map
+
+        hooks = [part.transfer for part in self.parts if callable(getattr(part, "transfer", None))]
+        if not hooks:
+            return guess
+        fmap = fracture_cell_map(self.mdg.fracture, source.mdg.fracture)
+        parts, src = self.unknowns.split(guess.copy()), source.unknowns.split(source_dx)
+        for hook in hooks:
+            hook(self, parts, source, src, fmap)
+        return self.unknowns.join(parts)
+
     def contact_states(self, dx, dx_prev, ref: ReferenceState, params: Parameters | None = None) -> np.ndarray | None:
         """0 open / 1 stick / 2 slip per fracture cell (None without contact)."""
         if not self.contact:

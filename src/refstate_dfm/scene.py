@@ -124,6 +124,19 @@ def _number(*, gt: float | None = None, ge: float | None = None,
     return parse
 
 
+def _off_or_number(*, ge: float) -> Parser:
+    """0 (off) or a float >= ``ge``."""
+    inner = _number(ge=0)
+
+    def parse(value: Any, key: str) -> float:
+        x = inner(value, key)
+        if 0 < x < ge:
+            raise _fail(key, f"must be 0 (off) or >= {ge:g}, got {x:g}")
+        return x
+
+    return parse
+
+
 def _integer(*, ge: int | None = None) -> Parser:
     def parse(value: Any, key: str) -> int:
         if isinstance(value, bool) or not isinstance(value, int):
@@ -595,6 +608,10 @@ class Initialization:
     #: growth of the pseudo time step past the scene's step while only drainage is left (no
     #: contact-state change, schedule done, full load); 1 keeps the scene's step
     drainage_growth: float = _spec(1.0e6, _number(ge=1))
+    #: nested start of the first step (initialization/coarse.py): 0 off; else that step is solved
+    #: first on the scene meshed coarser by this factor (h_fracture and h_far times it) and its
+    #: contact tractions and jumps start the step here
+    coarse_predictor: float = _spec(0.0, _off_or_number(ge=1))
     schedule: dict[str, tuple[float, ...]] = field(default_factory=dict)
 
     def value(self, key: str, iteration: int, default: float) -> float:

@@ -19,6 +19,7 @@ from ..ad import AdArray
 from ..constitutive.contact import contact_state, normal_complementarity
 from ..constitutive.fracture import gap_reference
 from .effects import FRACTURE, Effect, Evaluation, Var, _register_builtin
+from .patterns import Pattern, jump_pattern, structural
 
 
 def default_contact_constant(youngs_modulus: float, length: float, t_char: float, scale: float = 1.0) -> float:
@@ -111,11 +112,7 @@ class Contact(Effect):
         pats = model.config.get("contact_pattern")
         if pats is None:
             pats = model.config["contact_pattern"] = _contact_pattern(model)
-        jac = dict(eq.jac)
-        for name, keys in pats.items():
-            if name in jac:
-                jac[name] = _on_pattern(jac[name], keys)
-        return AdArray(eq.val, jac)
+        return structural(eq, pats)
 
     def states(self, model, dx: dict[str, np.ndarray], dx_prev: dict[str, np.ndarray], ref, params) -> np.ndarray:
         """0 open / 1 stick / 2 slip per fracture cell (logging, flip detection, the cycling guard)."""
@@ -130,6 +127,14 @@ class Contact(Effect):
 
     def scales(self, model) -> dict[str, np.ndarray | float]:
         return {"lambda": 1.0}
+
+    def transfer(self, model, guess: dict[str, np.ndarray], source, source_dx: dict[str, np.ndarray],
+                 fracture_map: np.ndarray) -> None:
+        """The contact tractions of ``source`` (the same scene on another mesh) on this model's
+        fracture cells (``fracture_map``: the source cell of each; local (t, n) components, which
+        a reversed cell orientation leaves unchanged: t, n and the walls all swap)."""
+        if "lambda" in source_dx and fracture_map.size:
+            guess["lambda"][:] = source_dx["lambda"].reshape(-1, 2)[fracture_map].ravel()
 
     #: predict the contact tractions of a stress-free start from the background stress (``predict``)
     background_predictor: bool = True
@@ -210,35 +215,15 @@ def background_traction(model, ref, guess: dict[str, np.ndarray], params) -> np.
     return (lam / params.t_char).ravel()
 
 
-def _contact_pattern(model) -> dict[str, tuple[np.ndarray, tuple[int, int]]]:
-    """Structural pattern of a contact row (one per fracture cell) per unknown block, as sorted
-    keys row * ncols + col and the block shape: ``lambda``: the cell's two components;
-    ``u_m``: both components of the cell's interface cells (from the jump operator)."""
-    jump = model.operators["mechanics"].jump.tocoo()
-    nfc, nm2 = jump.shape[0] // 2, jump.shape[1]
+def _contact_pattern(model) -> dict[str, Pattern]:
+    """Structural pattern of a contact row (one per fracture cell) per unknown block:
+    ``lambda``: the cell's two components; ``u_m``: both components of the cell's interface
+    cells (from the jump operator, :func:`~refstate_dfm.equations.patterns.jump_pattern`)."""
+    nfc = model.operators["mechanics"].jump.shape[0] // 2
     cell = np.repeat(np.arange(nfc), 2)
     lam_keys = cell * (2 * nfc) + np.tile(np.arange(2), nfc) + 2 * cell
-    r = np.repeat(jump.row // 2, 2)
-    c = (2 * (jump.col // 2))[:, None] + np.arange(2)[None, :]
-    um_keys = np.unique(r.astype(np.int64) * nm2 + c.ravel())
-    return {"lambda": (np.unique(lam_keys.astype(np.int64)), (nfc, 2 * nfc)), "u_m": (um_keys, (nfc, nm2))}
-
-
-def _on_pattern(block, pattern: tuple[np.ndarray, tuple[int, int]]) -> sps.csr_matrix:
-    """``block`` (a Jacobian block: Diag or CSR) as CSR on the union of its pattern and ``pattern``."""
-    keys, shape = pattern
-    b = sps.csr_matrix(block.tocsr() if hasattr(block, "tocsr") else block)
-    if b.shape != shape:
-        return b
-    b.sum_duplicates()
-    ncol = np.int64(shape[1])
-    own = np.repeat(np.arange(shape[0], dtype=np.int64), np.diff(b.indptr)) * ncol + b.indices
-    union = keys if own.size == 0 else np.union1d(keys, own)
-    data = np.zeros(union.size)
-    data[np.searchsorted(union, own)] = b.data
-    rows = union // ncol
-    indptr = np.concatenate([[0], np.cumsum(np.bincount(rows, minlength=shape[0]))])
-    return sps.csr_matrix((data, (union % ncol).astype(np.int32), indptr), shape=shape)
+    return {"lambda": (np.unique(lam_keys.astype(np.int64)), (nfc, 2 * nfc)),
+            "u_m": jump_pattern(model, np.arange(nfc))}
 
 
 def selector(n: int, k: int) -> sps.csr_matrix:

@@ -67,6 +67,7 @@ from ..discretization.tpfa import tpfa
 from ..errors import InputError
 from ..grids.mdgrid import MixedDimensionalGrid
 from .effects import FRACTURE, INTERFACE, MATRIX, Effect, Evaluation, Var, _register_builtin
+from .patterns import jump_pattern, structural
 
 GRAVITY_FORMS = ("potential", "cell")
 
@@ -539,11 +540,30 @@ class Flow(Effect):
             ev.add("fracture_mass", (X["p_f"] - held["p_f"]) if "p_f" in held else ev.v["p_f"] + 0.0)
         else:
             F = ev.quantity("mass_flux")
-            ev.add("fracture_mass", fracture_mass(fops, fl, X["p_f"], Xp["p_f"], a, a_prev, vm, X["p"], ev.dt,
-                                                  fracture_bc_values=m.fracture_bc, source=p.fracture_source,
-                                                  temperature=temp, mass_flux=(F["fracture"], F["interface"])))
-        ev.add("interface_flux", interface_flux(fops, fl, vm, X["p"], X["p_f"], a, p.normal_permeability,
-                                                bc_values=m.flow_bc.values, temperature=temp))
+            mass = fracture_mass(fops, fl, X["p_f"], Xp["p_f"], a, a_prev, vm, X["p"], ev.dt,
+                                 fracture_bc_values=m.fracture_bc, source=p.fracture_source,
+                                 temperature=temp, mass_flux=(F["fracture"], F["interface"]))
+            ev.add("fracture_mass", self.structural(m, mass, "fracture_mass") if ev.jacobian else mass)
+        flux = interface_flux(fops, fl, vm, X["p"], X["p_f"], a, p.normal_permeability,
+                              bc_values=m.flow_bc.values, temperature=temp)
+        ev.add("interface_flux", self.structural(m, flux, "interface_flux") if ev.jacobian else flux)
+
+    def structural(self, model, eq: AdArray, name: str) -> AdArray:
+        """The rows ``name`` (``interface_flux``, ``fracture_mass``) with their ``u_m`` block on its
+        structural pattern (``equations/patterns.py``): the interface displacements of the
+        fracture cells whose a_mech and a_hydr they see, i.e. the row's own fracture cell for an
+        interface flux, the cells its p_f couples to for a fracture mass. Where a cell is closed
+        below the residual aperture the branch of (2c) has no entry there, and the Newton matrix
+        would change pattern as cells open (measured: 448 and 48 new entries in the first step at
+        1 m / 30 m from a transferred start, each a fresh analysis of the factorization)."""
+        if not isinstance(eq, AdArray) or "u_m" not in eq.jac or "mechanics" not in model.operators:
+            return eq
+        key = f"{name}_pattern"
+        pat = model.config.get(key)
+        if pat is None:
+            cells = model.mdg.interface.fracture_cell if name == "interface_flux" else eq.jac["p_f"]
+            pat = model.config[key] = jump_pattern(model, cells)
+        return structural(eq, {"u_m": pat})
 
     def transmissivity(self, ev: Evaluation):
         """a_hydr kappa_f per fracture cell (eq. (4b)), kappa_f by the scene's permeability law (2d)."""

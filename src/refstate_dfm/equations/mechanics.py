@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sps
+import scipy.sparse.linalg  # noqa: F401  (sps.linalg)
 
 from ..ad import AdArray
 from ..discretization.mechanics_bc import VectorBC, normal_tangent_basis
@@ -358,6 +359,21 @@ class Mechanics(Effect):
 
     def scales(self, model) -> dict[str, np.ndarray | float]:
         return {"u": model.params.c, "u_m": model.params.c, "rigid": 1.0}
+
+    def transfer(self, model, guess: dict[str, np.ndarray], source, source_dx: dict[str, np.ndarray],
+                 fracture_map: np.ndarray) -> None:
+        """The jumps of ``source`` (the same scene on another mesh) on this model's fracture
+        cells (``fracture_map``: the source cell of each), as the minimum-norm interface
+        displacements with those jumps (u_m = J^T (J J^T)^-1 [u]; +-[u]/2 on the two walls).
+        ``u`` is left as it is: with the laws piecewise linear in the jump the first
+        linearization depends on the start only through the contact branches, which the jumps
+        and tractions decide (initialization/coarse.py)."""
+        if "u_m" not in source_dx or not fracture_map.size:
+            return
+        jump_src = (source.operators["mechanics"].jump @ source_dx["u_m"]).reshape(-1, 2)
+        jump = model.operators["mechanics"].jump
+        target = jump_src[fracture_map].ravel()
+        guess["u_m"][:] = jump.T @ sps.linalg.spsolve((jump @ jump.T).tocsc(), target)
 
 
 def _val(x):

@@ -191,6 +191,26 @@ class Interface:
         return sps.csr_matrix((rot.ravel(), (rows.ravel(), cols.ravel())), shape=(2 * nfc, 2 * self.num_cells))
 
 
+def fracture_cell_map(target: FractureGrid, source: FractureGrid) -> np.ndarray:
+    """For each ``target`` fracture cell, the ``source`` cell on the same polyline (the same
+    fracture of the network) nearest to its centre: meshes of one network at two sizes.
+
+    Raises :class:`GridError` naming a polyline of ``target`` that ``source`` does not have."""
+    from scipy.spatial import cKDTree
+
+    missing = np.setdiff1d(target.polyline, source.polyline)
+    if missing.size:
+        raise GridError(f"fracture polylines {missing[:10].tolist()} of the target mesh have no cells "
+                        "in the source mesh: the meshes are not of one network")
+    pts = np.vstack([target.cell_centers, source.cell_centers])
+    sep = 4.0 * float(np.ptp(pts, axis=0).max()) + 1.0  # polylines apart: no cross-polyline match
+
+    def keyed(fr: FractureGrid) -> np.ndarray:
+        return np.column_stack([fr.cell_centers[:, 0] + sep * fr.polyline, fr.cell_centers[:, 1]])
+
+    return cKDTree(keyed(source)).query(keyed(target))[1].astype(int)
+
+
 def _kron(m: sps.csr_matrix, dim: int) -> sps.csr_matrix:
     return m if dim == 1 else sps.kron(m, sps.eye(dim), format="csr")
 

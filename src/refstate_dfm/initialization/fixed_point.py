@@ -42,6 +42,7 @@ from ..equations.dofs import DofMap
 from ..errors import InputError
 from ..solvers.linear import SolverStats
 from ..solvers.newton import NewtonError, NewtonResult
+from .coarse import COARSE_TOLERANCE, CoarseStart, coarse_start
 
 
 @runtime_checkable
@@ -211,6 +212,10 @@ class InitResult:
     #: seconds of the solver's last factorization from a fresh analysis in the run (of the
     #: matrix it factorized: the core without the rows the solver eliminates), free to know
     lu_seconds_run: float | None = None
+    #: the nested start of the first step (``initialization.coarse_predictor``): its coarse mesh,
+    #: Newton iterations, factorizations (of the coarse solver, not in ``linear``) and seconds
+    #: (in ``seconds``); None when off
+    coarse_start: CoarseStart | None = None
 
     @property
     def iterations(self) -> int:
@@ -240,7 +245,8 @@ class InitResult:
     def summary(self) -> dict:
         return {"method": self.method, "converged": self.converged, "stop_reason": self.stop_reason,
                 "iterations": [h.to_dict() for h in self.history],
-                "schedule": {k: list(v) for k, v in self.schedule.items()}, "cost": self.cost()}
+                "schedule": {k: list(v) for k, v in self.schedule.items()}, "cost": self.cost(),
+                "coarse_start": None if self.coarse_start is None else self.coarse_start.to_dict()}
 
 
 def check_schedule(schedule: dict[str, tuple[float, ...]]) -> None:
@@ -250,6 +256,19 @@ def check_schedule(schedule: dict[str, tuple[float, ...]]) -> None:
                                       f"schedulable keys: {sorted(SCHEDULABLE)}")
         if not values or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in values):
             raise InitializationError(f"initialization.schedule.{key}: expected a non-empty list of numbers")
+
+
+def _start_reference(model: InitializableModel, use_first_guess: bool) -> ReferenceState:
+    """X0 of the first iteration: zero, with the improved first guess's fields (Remark 5)."""
+    ref = model.zero_reference()
+    return ref.updated(model.reference_guess()) if use_first_guess else ref
+
+
+def _step_parameters(model: InitializableModel, schedule: dict, n: int, use_first_guess: bool):
+    """The parameters of fixed-point step n: scheduled, pseudo time, the first step decoupled
+    from the flow under the improved first guess."""
+    params = replace(parameters_at(model, schedule, n), pseudo_time=True)
+    return replace(params, decouple_flow=True) if use_first_guess and n == 1 else params
 
 
 def parameters_at(model: InitializableModel, schedule: dict[str, tuple[float, ...]], iteration: int):
@@ -263,7 +282,7 @@ def initialize(model: InitializableModel, *, method: str | None = None, toleranc
                max_iterations: int | None = None, pseudo_time_step: float | None = None,
                improved_first_guess: bool | None = None, schedule: dict | None = None,
                max_step_cuts: int | None = None, step_growth: float | None = None,
-               drainage_growth: float | None = None,
+               drainage_growth: float | None = None, coarse_predictor: float | None = None,
                on_iteration: Callable[[InitIteration], None] | None = None,
                measure_lu: bool = False) -> InitResult:
     """Reconstruct X0 (paper Algorithm 1) or run the naive initialization; see the module docstring.
@@ -289,7 +308,8 @@ def initialize(model: InitializableModel, *, method: str | None = None, toleranc
         out = _initialize(model, method=method, tolerance=tolerance, max_iterations=max_iterations,
                           pseudo_time_step=pseudo_time_step, improved_first_guess=improved_first_guess,
                           schedule=schedule, max_step_cuts=max_step_cuts, step_growth=step_growth,
-                          drainage_growth=drainage_growth, on_iteration=on_iteration)
+                          drainage_growth=drainage_growth, coarse_predictor=coarse_predictor,
+                          on_iteration=on_iteration)
     finally:
         if isinstance(config, dict):
             if saved is None:
@@ -343,7 +363,7 @@ def _initialize(model: InitializableModel, *, method: str | None = None, toleran
                 max_iterations: int | None = None, pseudo_time_step: float | None = None,
                 improved_first_guess: bool | None = None, schedule: dict | None = None,
                 max_step_cuts: int | None = None, step_growth: float | None = None,
-                drainage_growth: float | None = None,
+                drainage_growth: float | None = None, coarse_predictor: float | None = None,
                 on_iteration: Callable[[InitIteration], None] | None = None) -> InitResult:
     cfg = model.scene.initialization
     method = cfg.method if method is None else method
@@ -355,6 +375,9 @@ def _initialize(model: InitializableModel, *, method: str | None = None, toleran
     max_cuts = cfg.max_step_cuts if max_step_cuts is None else max_step_cuts
     growth = cfg.step_growth if step_growth is None else step_growth
     drain_growth = cfg.drainage_growth if drainage_growth is None else drainage_growth
+    coarse_factor = cfg.coarse_predictor if coarse_predictor is None else coarse_predictor
+    if coarse_factor != 0 and not coarse_factor >= 1:
+        raise InitializationError(f"initialization.coarse_predictor must be 0 (off) or >= 1, got {coarse_factor}")
     if max_cuts < 0:
         raise InitializationError(f"initialization.max_step_cuts must be >= 0, got {max_cuts}")
     if not growth > 1:
@@ -369,10 +392,8 @@ def _initialize(model: InitializableModel, *, method: str | None = None, toleran
     if method == "naive":
         return _naive(model, tol, nmax, StepControl(dt, max_cuts, growth), on_iteration)
 
-    ref = model.zero_reference()
     use_first_guess = first_guess and model.flow and model.mech
-    if use_first_guess:
-        ref = ref.updated(model.reference_guess())
+    ref = _start_reference(model, use_first_guess)
     scale = model.increment_scale()
     history: list[InitIteration] = []
     result = InitResult(reference=ref, converged=False, stop_reason="max_iterations", history=history,
@@ -383,19 +404,29 @@ def _initialize(model: InitializableModel, *, method: str | None = None, toleran
     ctl = StepControl(dt, max_cuts, growth, drain_growth=drain_growth)
     for n in range(1, nmax + 1):
         t0 = time.perf_counter()
-        params = replace(parameters_at(model, sched, n), pseudo_time=True)
-        if use_first_guess and n == 1:
-            params = replace(params, decouple_flow=True)
+        params = _step_parameters(model, sched, n, use_first_guess)
         work0 = _solver_stats(model)
+        dx_guess = None  # the nested start of the first step (initialization/coarse.py)
+        if n == 1 and coarse_factor and getattr(model, "contact", False):
+            def first(m):  # the same first step on the coarser model m, to the predictor's tolerance
+                opts = replace(m.newton_options(), residual_tol=max(m.newton_options().residual_tol, COARSE_TOLERANCE),
+                               increment_tol=np.inf)
+                return m.solve_step(_start_reference(m, use_first_guess), dt,
+                                    params=_step_parameters(m, sched, 1, use_first_guess), options=opts)
+
+            plain = model.initial_guess(np.zeros(model.unknowns.total), ref, params)
+            dx_guess, result.coarse_start = coarse_start(model, coarse_factor, first, plain)
         while True:
             step_dt, load = ctl.dt, ctl.load
             try:
                 # after a failed at-rest check: at least one Newton step (its RMS criterion may
                 # accept a start whose largest residual entry is above the tolerance)
                 opts = None if last_rest is None else replace(model.newton_options(), min_iterations=1)
-                res = model.solve_step(ref, step_dt, params=replace(params, load_factor=load), options=opts)
+                res = model.solve_step(ref, step_dt, params=replace(params, load_factor=load), options=opts,
+                                       dx_guess=dx_guess)
                 break
             except NewtonError as e:
+                dx_guess = None  # a cut step starts plainly
                 blocked = _no_equilibrium(model, params, e, ctl.cuts)
                 if blocked:  # no step cut can help: stop now, naming the blocks
                     result.reference, result.failure, result.failure_cuts = ref, e, ctl.cuts

@@ -129,6 +129,9 @@ def model_summary(model: Any, init: Any, *, timings: Mapping[str, float], run: A
                    "pressure_max": float(f["pressure"].max()) if "pressure" in f else None},
         "files": [],
     }
+    coarse = getattr(init, "coarse_start", None)
+    if coarse is not None:  # the nested start of the first step (initialization.coarse_predictor)
+        out["coarse_start"] = coarse.to_dict()
     if indicators is not None:
         from ..indicators import indicator_summary
 
