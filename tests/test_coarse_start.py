@@ -160,3 +160,28 @@ def test_cli_prints_the_nested_start(runs, capsys) -> None:
     _print_init_block(model_summary(model, init, timings={"mesh": 0.0, "total": 1.0}))
     line = next(ln for ln in capsys.readouterr().out.splitlines() if "nested start" in ln)
     assert f"{init.coarse_start.matrix_cells} coarse cells" in line and "coarse_predictor 2" in line
+
+
+#: three fractures crossing pairwise at the corners of a ~2 m triangle: a tiny enclosed block
+TRIANGLE = ("[[46.0, -3051.0, 54.0, -3051.0], [47.0, -3054.4, 52.0, -3045.9], "
+            "[53.0, -3054.4, 48.0, -3045.9]]")
+
+
+def test_tiny_enclosed_blocks_are_named_when_a_contact_step_fails() -> None:
+    """A 1-2-cell block enclosed by fractures (docs/iterative_solvers.md: with its walls slipping
+    nothing holds it) is named in the stop reason of a failed step, with the remedy."""
+    from refstate_dfm.equations.mechanics import floating_blocks, small_floating_blocks
+
+    scene = load_scene_text(basin("", segments=TRIANGLE, hf=2.0, hfar=10.0),
+                            overrides={"loads.stress": [0.0, 0.0, 10e6], "solver.max_newton_iterations": 1,
+                                       "initialization.max_step_cuts": 0})
+    model = build(scene)
+    small = small_floating_blocks(model.mdg)
+    cells = np.bincount(model.mdg.cell_block)
+    assert small.size >= 1 and set(small) <= set(floating_blocks(model.mdg)) and cells[small].max() <= 2
+    init = model.initialize()
+    assert not init.converged and init.stop_reason.startswith("newton_failed")
+    assert f"{small.size} blocks of at most 2 cells" in init.stop_reason
+    assert "mesh.intersection_refinement" in init.stop_reason
+    plain = build(load_scene_text(SHEARED))  # two crossing fractures enclose nothing small
+    assert small_floating_blocks(plain.mdg).size == 0 and plain.failure_note() == ""

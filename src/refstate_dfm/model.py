@@ -25,7 +25,7 @@ from .constitutive.laws import QUANTITIES, LawSet
 from .constitutive.reference import ReferenceState
 from .equations import effects as fx
 from .equations.dofs import stack
-from .equations.mechanics import floating_blocks_note
+from .equations.mechanics import floating_blocks_note, small_blocks_note
 from .equations.parameters import Parameters
 from .equations.rock import rock_fields
 from .grids.mdgrid import MixedDimensionalGrid
@@ -420,7 +420,9 @@ class Model:
     def coarsened(self, factor: float) -> Model:
         """The model of this scene meshed ``factor`` times coarser (``mesh.h_fracture`` and
         ``mesh.h_far`` times ``factor``; the nested start, ``initialization/coarse.py``).
-        Raises :class:`SceneError` for a model built from a given grid (no scene mesh to coarsen)."""
+        It is built from the scene: what was set on this model in Python after :func:`build`
+        (parameters, laws) is not in it. Raises :class:`SceneError` for a model built from a
+        given grid (no scene mesh to coarsen)."""
         if self.mesh_report is None:
             raise SceneError("initialization.coarse_predictor: this model was built from a given grid, "
                              "not meshed from its scene, so it has no coarser mesh; set it to 0",
@@ -457,6 +459,11 @@ class Model:
 
     def _describe_cols(self, idx) -> str:
         return self._blocks_note(self.unknowns.describe(idx))
+
+    def failure_note(self) -> str:
+        """What the mesh may contribute to a failed contact solve (appended to the initializer's
+        ``newton_failed`` stop reason): the blocks of at most 2 cells enclosed by fractures."""
+        return small_blocks_note(self.mdg) if self.mech and self.has_fractures and self.contact else ""
 
     def _blocks_note(self, text: str) -> str:
         return floating_blocks_note(self.mdg, text) if self.mech and self.has_fractures else text

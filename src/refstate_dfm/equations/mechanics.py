@@ -167,6 +167,25 @@ def floating_blocks(mdg: MixedDimensionalGrid) -> np.ndarray:
     return np.setdiff1d(np.arange(mdg.num_blocks), touching)
 
 
+def small_floating_blocks(mdg: MixedDimensionalGrid, max_cells: int = 2) -> np.ndarray:
+    """Ids of the floating blocks (:func:`floating_blocks`) of at most ``max_cells`` matrix cells:
+    with cell-centred contact a wall of one fracture cell is one contact point, and a 1-cell
+    block whose three walls slip can rotate about its circumcentre (docs/iterative_solvers.md)."""
+    blocks = floating_blocks(mdg)
+    cells = np.bincount(mdg.cell_block, minlength=mdg.num_blocks)
+    return blocks[cells[blocks] <= max_cells]
+
+
+def small_blocks_note(mdg: MixedDimensionalGrid) -> str:
+    """A hint for a failed contact solve: the tiny enclosed blocks of the mesh, if any ("" if none)."""
+    small = small_floating_blocks(mdg)
+    if not small.size:
+        return ""
+    return (f"; the mesh has {small.size} blocks of at most 2 cells enclosed by fractures "
+            f"({small[:10].tolist()}): with their walls open or slipping nothing may hold them (one contact "
+            "point per wall); mesh.intersection_refinement < 1 refines them")
+
+
 def floating_blocks_note(mdg: MixedDimensionalGrid, text: str) -> str:
     """``text`` (a solver message naming rows or unknowns) with the blocks that only contact holds."""
     blocks = floating_blocks(mdg)
@@ -204,6 +223,7 @@ def traction_load(mdg: MixedDimensionalGrid, stress: np.ndarray, faces: np.ndarr
 
 __all__ = ["MechanicsOperators", "MechanicsSetupError", "build_mechanics_operators", "mechanics_bc",
            "rigid_mode_constraints", "floating_blocks", "floating_blocks_note", "reject_floating_blocks",
+           "small_floating_blocks", "small_blocks_note",
            "rigid_constraints", "traction_load", "normal_tangent_basis", "BalanceOperators",
            "build_balance_operators", "Mechanics", "MECHANICS"]
 

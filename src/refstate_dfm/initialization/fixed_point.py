@@ -436,7 +436,8 @@ def _initialize(model: InitializableModel, *, method: str | None = None, toleran
                     result.reference = ref
                     result.failure, result.failure_cuts = e, max_cuts
                     result.stop_reason = (f"newton_failed ({e.reason}) in iteration {n} after {max_cuts} "
-                                          f"step cuts (dt {step_dt:.3g} s, load factor {load:.3g}): {e}")
+                                          f"step cuts (dt {step_dt:.3g} s, load factor {load:.3g}): {e}"
+                                          f"{_failure_note(model)}")
                     return result
         cuts = ctl.cuts
         ctl.success()
@@ -536,7 +537,7 @@ def _naive(model: InitializableModel, tol: float, nmax: int, ctl: StepControl, o
                 if not ctl.cut():
                     out.failure, out.failure_cuts = e, ctl.max_cuts
                     out.stop_reason = (f"newton_failed ({e.reason}) in step {n} after {ctl.max_cuts} step cuts "
-                                       f"(dt {step_dt:.3g} s, load factor {load:.3g}): {e}")
+                                       f"(dt {step_dt:.3g} s, load factor {load:.3g}): {e}{_failure_note(model)}")
                     out.reference = _naive_reference(model, ref, dx)
                     return out
         cuts = ctl.cuts
@@ -584,6 +585,12 @@ def _step_work(model, before: SolverStats | None) -> dict[str, int]:
         return {}
     d = _solver_stats(model).since(before)
     return {"factorizations": d.factorizations, "linear_solves": d.solves}
+
+
+def _failure_note(model: InitializableModel) -> str:
+    """The model's hint on a failed step (``Model.failure_note``: tiny enclosed blocks), or ""."""
+    note = getattr(model, "failure_note", None)
+    return note() if callable(note) else ""
 
 
 def _no_equilibrium(model: InitializableModel, params, error: NewtonError, cuts: int) -> str:
