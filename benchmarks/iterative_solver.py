@@ -9,12 +9,14 @@ Salt Cove: Krylov iterations per Newton step, time and peak memory, per mesh siz
 Every (size, regime, solver) runs in its own process (its peak resident memory is its own,
 ``resource.getrusage``). Sizes are ``h_fracture/h_far`` overrides of the demo Salt Cove scene
 (``benchmarks/salt_cove_init.py``). Regimes: ``stick`` (the scene: friction 0.6), ``slip``
-(``fracture.friction = 0.1``), ``k1e6`` (matrix permeability 1e6 times the fracture normal
-permeability, ``rock.permeability = 4.29e-12``). Writes ``results.json``, ``table.txt`` (markdown) and
-``time_memory.png`` (time and memory vs cells, both solvers) to ``--out``. ``--scale``: one
-initialization at ``--scale-size`` with the iterative solver, with progress on stderr (mesh,
-discretization, each Newton solve) and the totals; stopped after ``--timeout`` seconds.
-Absolute times depend on the machine and its load (printed); read the ratios. Not a test.
+(``fracture.friction = 0.1``), ``slip_ramped`` (friction 0.1 reached by the schedule 0.6, 0.4, 0.25,
+0.1 on a mesh with ``mesh.intersection_refinement = 0.3``), ``k1e6`` (matrix permeability 1e6 times
+the fracture normal permeability, ``rock.permeability = 4.29e-12``). Writes ``results.json``,
+``table.txt`` (markdown) and ``time_memory.png`` (time and memory vs cells, both solvers) to
+``--out``. ``--scale``: one initialization at ``--scale-size`` with the iterative solver, with
+progress on stderr (mesh, discretization, each Newton solve) and the totals; stopped after
+``--timeout`` seconds. Absolute times depend on the machine and its load (printed); read the ratios.
+Not a test.
 """
 from __future__ import annotations
 
@@ -27,7 +29,12 @@ import sys
 import time
 from pathlib import Path
 
-REGIMES = {"stick": {}, "slip": {"fracture.friction": 0.1}, "k1e6": {"rock.permeability": 4.29e-12}}
+REGIMES = {"stick": {}, "slip": {"fracture.friction": 0.1}, "k1e6": {"rock.permeability": 4.29e-12},
+           # the slip regime reached as the direct solver reaches it at every size measured: the
+           # friction lowered over the first iterations (homotopy, paper Remark 6) on a mesh
+           # refined at the intersections (no 1-cell blocks; docs/iterative_solvers.md)
+           "slip_ramped": {"fracture.friction": 0.1, "mesh.intersection_refinement": 0.3,
+                           "initialization.schedule": {"fracture.friction": [0.6, 0.4, 0.25, 0.1]}}}
 
 
 def _load() -> str:
