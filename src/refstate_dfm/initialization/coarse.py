@@ -58,7 +58,8 @@ def coarse_start(model, factor: float, first_step: Callable[[object], NewtonResu
                  guess: np.ndarray) -> tuple[np.ndarray | None, CoarseStart]:
     """The start of ``model``'s first step from that step on the coarser mesh.
 
-    ``first_step(m)`` solves the first fixed-point step of model ``m`` (the initializer's own);
+    ``first_step(m)`` solves the first fixed-point step of model ``m`` (the initializer's own,
+    with ``model``'s predictor settings);
     ``guess`` is ``model``'s plain start, whose contact unknowns the coarse solution replaces.
     Returns ``(None, record)`` when the coarse model or its step fails (named in the record)."""
     rec = CoarseStart(factor=float(factor))
@@ -74,7 +75,6 @@ def coarse_start(model, factor: float, first_step: Callable[[object], NewtonResu
         return None, rec
     rec.seconds_build = time.perf_counter() - t0
     rec.matrix_cells, rec.fracture_cells = coarse.mdg.matrix.num_cells, coarse.mdg.fracture.num_cells
-    coarse.config.update({k: v for k, v in model.config.items() if k == "contact_predictor"})
     t1 = time.perf_counter()
     stats0 = _factorizations(coarse)
     res = None

@@ -409,6 +409,7 @@ def _initialize(model: InitializableModel, *, method: str | None = None, toleran
         dx_guess = None  # the nested start of the first step (initialization/coarse.py)
         if n == 1 and coarse_factor and getattr(model, "contact", False):
             def first(m):  # the same first step on the coarser model m, to the predictor's tolerance
+                m.config[PREDICTOR_KEY] = model.config.get(PREDICTOR_KEY, False)
                 opts = replace(m.newton_options(), residual_tol=max(m.newton_options().residual_tol, COARSE_TOLERANCE),
                                increment_tol=np.inf)
                 return m.solve_step(_start_reference(m, use_first_guess), dt,
