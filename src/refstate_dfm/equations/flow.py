@@ -543,26 +543,28 @@ class Flow(Effect):
             mass = fracture_mass(fops, fl, X["p_f"], Xp["p_f"], a, a_prev, vm, X["p"], ev.dt,
                                  fracture_bc_values=m.fracture_bc, source=p.fracture_source,
                                  temperature=temp, mass_flux=(F["fracture"], F["interface"]))
-            ev.add("fracture_mass", self.structural(m, mass, "fracture_mass") if ev.jacobian else mass)
+            ev.add("fracture_mass", self.structural(m, mass, "fracture_mass", getattr(mass, "jac", {}).get("p_f"))
+                   if ev.jacobian else mass)
         flux = interface_flux(fops, fl, vm, X["p"], X["p_f"], a, p.normal_permeability,
                               bc_values=m.flow_bc.values, temperature=temp)
-        ev.add("interface_flux", self.structural(m, flux, "interface_flux") if ev.jacobian else flux)
+        ev.add("interface_flux", self.structural(m, flux, "interface_flux", m.mdg.interface.fracture_cell)
+               if ev.jacobian else flux)
 
-    def structural(self, model, eq: AdArray, name: str) -> AdArray:
-        """The rows ``name`` (``interface_flux``, ``fracture_mass``) with their ``u_m`` block on its
-        structural pattern (``equations/patterns.py``): the interface displacements of the
-        fracture cells whose a_mech and a_hydr they see, i.e. the row's own fracture cell for an
-        interface flux, the cells its p_f couples to for a fracture mass. Where a cell is closed
+    def structural(self, model, eq: AdArray, name: str, rows_to_cells) -> AdArray:
+        """The rows ``name`` with their ``u_m`` block on its structural pattern
+        (``equations/patterns.py``): the interface displacements of the fracture cells whose
+        a_mech and a_hydr they see (``rows_to_cells``, cached under ``name``: the row's own
+        fracture cell for an interface flux, the cells its p_f couples to for a fracture mass). Where a cell is closed
         below the residual aperture the branch of (2c) has no entry there, and the Newton matrix
         would change pattern as cells open (measured: 448 and 48 new entries in the first step at
         1 m / 30 m from a transferred start, each a fresh analysis of the factorization)."""
-        if not isinstance(eq, AdArray) or "u_m" not in eq.jac or "mechanics" not in model.operators:
+        if (not isinstance(eq, AdArray) or "u_m" not in eq.jac or rows_to_cells is None
+                or "mechanics" not in model.operators):
             return eq
         key = f"{name}_pattern"
         pat = model.config.get(key)
         if pat is None:
-            cells = model.mdg.interface.fracture_cell if name == "interface_flux" else eq.jac["p_f"]
-            pat = model.config[key] = jump_pattern(model, cells)
+            pat = model.config[key] = jump_pattern(model, rows_to_cells)
         return structural(eq, {"u_m": pat})
 
     def transmissivity(self, ev: Evaluation):

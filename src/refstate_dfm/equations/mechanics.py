@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sps
-import scipy.sparse.linalg  # noqa: F401  (sps.linalg)
+from scipy.sparse.linalg import spsolve
 
 from ..ad import AdArray
 from ..discretization.mechanics_bc import VectorBC, normal_tangent_basis
@@ -393,7 +393,7 @@ class Mechanics(Effect):
         jump_src = (source.operators["mechanics"].jump @ source_dx["u_m"]).reshape(-1, 2)
         jump = model.operators["mechanics"].jump
         target = jump_src[fracture_map].ravel()
-        guess["u_m"][:] = jump.T @ sps.linalg.spsolve((jump @ jump.T).tocsc(), target)
+        guess["u_m"][:] = jump.T @ spsolve((jump @ jump.T).tocsc(), target)
 
 
 def _val(x):
