@@ -169,6 +169,61 @@ def test_gmres_converges_on_salt_cove_within_a_bound():
     assert states[1] > 0 and states[2] > 0  # slip and stick cells both present (the stage's two branches)
 
 
+def test_schwarz_inverses_are_pyamgs_and_handle_singular_blocks():
+    """The batched subdomain inverses equal pyamg's own (one gelss pseudo-inverse per subdomain)
+    on the Salt Cove mechanics block, and a singular subdomain gets the pseudo-inverse."""
+    from pyamg.relaxation.relaxation import schwarz_parameters
+
+    from refstate_dfm.solvers.iterative import _schwarz_inverses, _schwarz_patches
+
+    model, (a, _) = _first_salt_cove_system()
+    solver = IterativeSolver(block_layout(model))
+    solver.factorize(a)
+    m = solver._pc.mechanics.amg.built_for
+    nodes = np.arange(m.shape[0] // 2)[:: 7]
+    sub, ptr = _schwarz_patches(m, nodes)
+    inv, iptr = _schwarz_inverses(m, sub, ptr)
+    ref = schwarz_parameters(m.copy(), sub, ptr)  # pyamg's loop
+    assert np.array_equal(iptr, ref[3])
+    assert np.abs(inv - ref[2]).max() <= 1e-8 * np.abs(ref[2]).max()
+    sing = sps.csr_matrix(np.array([[1.0, 1.0, 0, 0], [1.0, 1.0, 0, 0], [0, 0, 2.0, 0], [0, 0, 0, 4.0]]))
+    sub1, ptr1 = np.arange(4, dtype=np.int32), np.array([0, 4], dtype=np.int32)
+    inv1, _ = _schwarz_inverses(sing, sub1, ptr1)
+    assert np.allclose(inv1.reshape(4, 4), np.linalg.pinv(sing.toarray()))
+
+
+def test_old_preconditioner_is_freed_and_mechanics_hierarchy_reused(monkeypatch):
+    """A new matrix frees the old preconditioner (only its AMG hierarchies survive, for reuse:
+    3 live preconditioners were measured at 1.7 GB instead of 0.9 GB at 35k cells); the mechanics
+    hierarchy is reused for a nearby matrix of the same pattern and rebuilt for another pattern."""
+    import weakref
+
+    from refstate_dfm.solvers import iterative
+    from refstate_dfm.solvers.iterative import BlockPreconditioner
+
+    model, (a, r) = _jacobian()
+    solver = IterativeSolver(block_layout(model))
+    solver.factorize(a)(r)
+    old = weakref.ref(solver._pc)
+    mech = solver._pc.amg["mechanics"]
+    alive = []
+
+    def build(*args, **kw):  # the old preconditioner is gone when the new one is built
+        alive.append(old() is not None)
+        return BlockPreconditioner(*args, **kw)
+
+    monkeypatch.setattr(iterative, "BlockPreconditioner", build)
+    solver.factorize(a * 1.01)(r)  # 1 % off: every hierarchy reused
+    monkeypatch.undo()
+    assert alive == [False]
+    assert solver._pc.amg["mechanics"] is mech
+    assert solver.krylov.amg_reused == len(solver._pc.amg) and solver.krylov.amg_builds == len(solver._pc.amg)
+    state = {0: "open", 1: "slip", 2: "stick"}[int(np.bincount(solver._pc.mechanics.states).argmax())]
+    other = _with_state(model, a, "open" if state != "open" else "stick")  # other constrained jumps
+    pc = BlockPreconditioner(block_layout(model), other, solver._pc.amg)
+    assert pc.amg["mechanics"] is not mech  # another pattern of the stage: rebuilt
+
+
 def test_fallback_warns_and_is_correct_and_can_be_disabled():
     model, (a, r) = _jacobian()
     lay = block_layout(model)

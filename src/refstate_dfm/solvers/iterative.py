@@ -51,6 +51,7 @@ residual exceeds ``DIVERGED |b|``): below
 """
 from __future__ import annotations
 
+import gc
 import logging
 import time
 import warnings
@@ -209,15 +210,17 @@ class _Amg:
 
         self.built_for = m
         if kind == "sa":
-            mb = m.tobsr(blocksize=(2, 2)) if m.shape[0] % 2 == 0 else m
+            mb = _canonical_bsr(m) if m.shape[0] % 2 == 0 else m
             pre: object = ("block_gauss_seidel", {"sweep": "symmetric"})
             post: object = pre
             if patches is not None and patches.size and m.shape[0] % 2 == 0:
                 # forward sweep before, backward after the coarse correction (the symmetric sweep
                 # on both sides diverged on a Salt Cove system, measured: docs/iterative_solvers.md)
                 sub, ptr = _schwarz_patches(m, patches)
-                pre = [("schwarz", {"subdomain": sub, "subdomain_ptr": ptr, "sweep": "forward"}), pre]
-                post = [("schwarz", {"subdomain": sub, "subdomain_ptr": ptr, "sweep": "backward"}), post]
+                inv, iptr = _schwarz_inverses(m, sub, ptr)
+                keys = {"subdomain": sub, "subdomain_ptr": ptr, "inv_subblock": inv, "inv_subblock_ptr": iptr}
+                pre = [("schwarz", {**keys, "sweep": "forward"}), pre]
+                post = [("schwarz", {**keys, "sweep": "backward"}), post]
             self.ml = pyamg.smoothed_aggregation_solver(
                 mb, B=nullspace, symmetry="nonsymmetric", improve_candidates=None, max_coarse=500,
                 coarse_solver="splu", smooth=("jacobi", {"omega": 4.0 / 3.0, "weighting": "local"}),
@@ -228,9 +231,11 @@ class _Amg:
         self._pc = self.ml.aspreconditioner(cycle="V")
 
     def changed(self, m: sps.csr_matrix) -> float:
-        """Relative Frobenius change of ``m`` from the matrix the hierarchy was built for."""
+        """Relative Frobenius change of ``m`` from the matrix the hierarchy was built for; infinite
+        for another sparsity pattern (in the mechanics stage: another set of constrained jumps)."""
         old = self.built_for
-        if old.shape != m.shape:
+        if old.shape != m.shape or old.nnz != m.nnz or not (np.array_equal(old.indptr, m.indptr)
+                                                             and np.array_equal(old.indices, m.indices)):
             return np.inf
         return float(spla.norm(m - old) / max(spla.norm(old), 1e-300))
 
@@ -252,6 +257,48 @@ def _schwarz_patches(m: sps.csr_matrix, nodes: np.ndarray) -> tuple[np.ndarray, 
     pat.sort_indices()
     sub = (2 * pat.indices[:, None] + np.arange(2)[None, :]).ravel().astype(np.int32)
     return sub, (2 * pat.indptr).astype(np.int32)
+
+
+def _schwarz_inverses(m: sps.csr_matrix, sub: np.ndarray, ptr: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The inverses of the Schwarz subdomain blocks ``m[s][:, s]`` (``s`` the indices of one
+    subdomain), row-major and concatenated as pyamg's ``inv_subblock`` / ``inv_subblock_ptr``:
+    batched over the subdomains of each size (pyamg inverts them one by one in a Python loop, 1 s
+    of a 2 s setup at 7k cells). A block that the inverse does not reproduce (residual of
+    ``B A - I`` above 1e-8, near-singular) gets pyamg's pseudo-inverse, singular values below
+    pyamg's ``set_tol`` times the largest dropped."""
+    from pyamg import amg_core
+    from pyamg.util.params import set_tol
+
+    size = np.diff(ptr).astype(np.int64)
+    iptr = np.zeros(ptr.shape, dtype=m.indices.dtype)
+    iptr[1:] = np.cumsum(size * size)
+    blocks = np.zeros(int(iptr[-1]), dtype=m.dtype)
+    amg_core.extract_subblocks(m.indptr, m.indices, m.data, blocks, iptr, sub, ptr, int(ptr.size - 1), m.shape[0])
+    for s in np.unique(size):
+        flat = iptr[:-1][size == s][:, None] + np.arange(s * s)
+        blk = blocks[flat].reshape(-1, s, s)
+        with np.errstate(all="ignore"):
+            try:
+                inv = np.linalg.inv(blk)
+                bad = ~(np.abs(inv @ blk - np.eye(s)).max(axis=(1, 2)) <= 1e-8)
+            except np.linalg.LinAlgError:  # an exactly singular block in the batch
+                inv, bad = np.zeros_like(blk), np.ones(blk.shape[0], dtype=bool)
+        if np.any(bad):
+            inv[bad] = np.linalg.pinv(blk[bad], rcond=set_tol(m.dtype))
+        blocks[flat] = inv.reshape(-1, s * s)
+    return blocks, iptr
+
+
+def _canonical_bsr(m: sps.csr_matrix) -> sps.bsr_matrix:
+    """``m`` (sorted CSR, no duplicates) on 2 x 2 blocks, flagged canonical: its block columns are
+    sorted and unique (checked), so pyamg's ``abs`` of it does not run scipy's BSR
+    ``sum_duplicates`` (1 s per call at 35k cells)."""
+    mb = m.tobsr(blocksize=(2, 2))
+    mb.sort_indices()
+    rows = np.repeat(np.arange(mb.indptr.size - 1), np.diff(mb.indptr))
+    if not np.any((np.diff(mb.indices) == 0) & (np.diff(rows) == 0)):
+        mb.has_canonical_format = True
+    return mb
 
 
 def _sub(a: sps.csr_matrix, rows: np.ndarray, cols: np.ndarray) -> sps.csr_matrix:
@@ -496,15 +543,16 @@ class _ContactMechanics:
 
 
 class BlockPreconditioner:
-    """The block preconditioner of the module docstring for one matrix ``a``; ``previous``: the
-    preconditioner of an earlier matrix whose AMG hierarchies may be reused."""
+    """The block preconditioner of the module docstring for one matrix ``a``; ``reuse``: the AMG
+    hierarchies of an earlier matrix's preconditioner (``BlockPreconditioner.amg``, by block), each
+    reused while its block changed by at most ``amg_rebuild_tol``."""
 
-    def __init__(self, layout: BlockLayout, a: sps.csr_matrix, previous: BlockPreconditioner | None = None,
+    def __init__(self, layout: BlockLayout, a: sps.csr_matrix, reuse: dict[str, _Amg] | None = None,
                  amg_rebuild_tol: float = 0.1, stats: KrylovStats | None = None) -> None:
         self.layout, self.stats = layout, stats if stats is not None else KrylovStats()
         self.n = a.shape[0]
         self.amg: dict[str, _Amg] = {}
-        old = previous.amg if previous is not None else {}
+        old = reuse or {}
         lay = layout
         handled = np.zeros(self.n, dtype=bool)
         # ---- mechanics: u, interface groups (lambda, u_m), rigid multipliers
@@ -552,6 +600,7 @@ class BlockPreconditioner:
             raise LinearSolverError(f"iterative: {self.g_rows.size} interface rows (force_balance, contact) for "
                                     f"{self.g_cols.size} interface unknowns (u_m, lambda)")
         self.mechanics = _ContactMechanics(self, a, old, tol)
+        self.amg["mechanics"] = self.mechanics.amg
 
     def _amg(self, key: str, m: sps.csr_matrix, kind: str, nullspace, old: dict, tol: float,
              patches: np.ndarray | None = None) -> _Amg:
@@ -688,10 +737,18 @@ class IterativeSolver:
                 np.array_equal(last[0].data, a.data):
             self.stats.reused += 1
             return last[1]
+        # the old preconditioner's matrices are freed before the new ones are built; its AMG
+        # hierarchies are kept for reuse (peak memory: one preconditioner, not three)
+        reuse = self._pc.amg if self._pc is not None else None
+        if self._pc is not None:
+            self._pc = self._last = last = None
+            gc.collect()  # (pyamg's levels and their smoothers are reference cycles: 280 MB per
+            #              Newton step at 35k cells stayed allocated until the collector ran)
         t0 = time.perf_counter()
         amg0 = self.krylov.seconds_amg
         builds0 = self.krylov.amg_builds
-        pc = BlockPreconditioner(self.layout, a, self._pc, self.amg_rebuild_tol, self.krylov)
+        pc = BlockPreconditioner(self.layout, a, reuse, self.amg_rebuild_tol, self.krylov)
+        del reuse
         dt = time.perf_counter() - t0
         self._pc = pc
         self.krylov.setups += 1
@@ -701,12 +758,15 @@ class IterativeSolver:
         self.stats.seconds_analysis += self.krylov.seconds_amg - amg0
         self.stats.seconds_factorization += dt - (self.krylov.seconds_amg - amg0)
         info: dict = {}
-        abs_a = abs(a)
+        abs_a = sps.csr_matrix((np.abs(a.data), a.indices, a.indptr), shape=a.shape)  # (shares a's pattern)
 
         def solve(b: np.ndarray) -> np.ndarray:
             b = np.asarray(b, dtype=np.float64)
             if b.ndim == 2:
-                return np.column_stack([solve(b[:, k]) for k in range(b.shape[1])])
+                return np.column_stack([solve_one(b[:, k]) for k in range(b.shape[1])])
+            return solve_one(b)
+
+        def solve_one(b: np.ndarray) -> np.ndarray:
             t1 = time.perf_counter()
             nb = float(np.linalg.norm(b))
             rtol = self.tolerance if nb == 0.0 else max(min(self.tolerance, self.atol / nb if self.atol > 0
