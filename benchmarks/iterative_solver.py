@@ -4,7 +4,7 @@ Salt Cove: Krylov iterations per Newton step, time and peak memory, per mesh siz
     python benchmarks/iterative_solver.py [--sizes 6/120 4/80 2/60 1/10.8] [--regimes stick slip k1e6]
                                           [--solvers iterative pardiso] [--out docs/figures/iterative] [--append]
                                           [--gmres-tolerance 1e-10]
-    python benchmarks/iterative_solver.py --scale [--scale-size 0.5/1.8] [--timeout 1500]
+    python benchmarks/iterative_solver.py --scale [--scale-size 0.5/1.5] [--out docs/figures/iterative]
 
 Every (size, regime, solver) runs in its own process (its peak resident memory is its own,
 ``resource.getrusage``). Sizes are ``h_fracture/h_far`` overrides of the demo Salt Cove scene
@@ -14,8 +14,10 @@ Every (size, regime, solver) runs in its own process (its peak resident memory i
 the fracture normal permeability, ``rock.permeability = 4.29e-12``). Writes ``results.json``,
 ``table.txt`` (markdown) and ``time_memory.png`` (time and memory vs cells, both solvers) to
 ``--out``. ``--scale``: one initialization at ``--scale-size`` with the iterative solver, with
-progress on stderr (mesh, discretization, each Newton solve) and the totals; stopped after
-``--timeout`` seconds. Absolute times depend on the machine and its load (printed); read the ratios.
+progress on stderr (mesh, discretization, each Newton solve), the totals on stdout and in
+``--out``/``scale.json`` (per Newton system: setup seconds, GMRES iterations and seconds, peak
+memory); run it under ``timeout`` (``--timeout`` bounds each ``--sizes`` case). Absolute
+times depend on the machine and its load (printed); read the ratios.
 Not a test.
 """
 from __future__ import annotations
@@ -114,7 +116,7 @@ def _table(rows: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def scale(size: str) -> None:
+def scale(size: str, out: Path | None = None) -> None:
     import logging
 
     logging.basicConfig(level=logging.INFO, stream=sys.stderr, format="%(asctime)s %(name)s %(message)s")
@@ -133,18 +135,24 @@ def scale(size: str) -> None:
           f"peak {rss:.0f} MB; load {_load()}", file=sys.stderr, flush=True)
     solver = model.solver
     real = solver.factorize
+    steps: list[dict] = []
+    built = {"seconds_mesh": model.timings["mesh"], "seconds_discretize": model.timings["discretize"],
+             "seconds_build": time.perf_counter() - t0, "peak_mb_build": rss}
 
     def logged(a):
         t1 = time.perf_counter()
         fac = real(a)
-        print(f"[scale] preconditioner setup {time.perf_counter() - t1:.1f} s", file=sys.stderr, flush=True)
+        setup = time.perf_counter() - t1
+        print(f"[scale] preconditioner setup {setup:.1f} s", file=sys.stderr, flush=True)
 
         def call(b):
             t2 = time.perf_counter()
             x = fac(b)
+            peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+            steps.append({"setup_s": setup, "gmres_iterations": solver.krylov.iterations[-1],
+                          "gmres_s": time.perf_counter() - t2, "peak_mb": peak, "load": _load()})
             print(f"[scale] GMRES {solver.krylov.iterations[-1]} iterations, {time.perf_counter() - t2:.1f} s; "
-                  f"peak {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB", file=sys.stderr,
-                  flush=True)
+                  f"peak {peak:.0f} MB", file=sys.stderr, flush=True)
             return x
 
         return call
@@ -153,12 +161,18 @@ def scale(size: str) -> None:
     init = model.initialize()
     total = time.perf_counter() - t0
     t = model.timings
-    print(json.dumps({"cells": nc, "unknowns": model.unknowns.total, "converged": bool(init.converged),
-                      "seconds_total": total, "seconds_solve": t.get("solve"), "solve_share": t.get("solve", 0) / total,
-                      "seconds_mesh": t.get("mesh"), "seconds_discretize": t.get("discretize"),
-                      "discretize_us_per_cell": 1e6 * t.get("discretize", 0) / nc,
-                      "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024,
-                      "krylov": solver.krylov.to_dict(), "load": _load()}))
+    rec = {"size": size, "cells": nc, "fracture_cells": model.mdg.fracture.num_cells,
+           "unknowns": model.unknowns.total, "converged": bool(init.converged),
+           "newton": [h.newton_iterations for h in init.history], "seconds_total": total,
+           "seconds_solve": t.get("solve"), "solve_share": t.get("solve", 0) / total,
+           "seconds_mesh": t.get("mesh"), "seconds_discretize": t.get("discretize"),
+           "discretize_us_per_cell": 1e6 * t.get("discretize", 0) / nc,
+           "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, "build": built, "steps": steps,
+           "krylov": solver.krylov.to_dict(), "load": _load()}
+    print(json.dumps(rec))
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+        (out / "scale.json").write_text(json.dumps(rec, indent=1) + "\n")
 
 
 def main() -> None:
@@ -169,7 +183,7 @@ def main() -> None:
     ap.add_argument("--out", default="docs/figures/iterative")
     ap.add_argument("--case", nargs=3, metavar=("SIZE", "REGIME", "SOLVER"), help=argparse.SUPPRESS)
     ap.add_argument("--scale", action="store_true")
-    ap.add_argument("--scale-size", default="0.5/1.8")
+    ap.add_argument("--scale-size", default="0.5/1.5")
     ap.add_argument("--timeout", type=float, default=1500.0)
     ap.add_argument("--gmres-tolerance", type=float, default=None,
                     help="solver.gmres_tolerance of the Krylov solvers (default: the scene's)")
@@ -180,7 +194,7 @@ def main() -> None:
         print(json.dumps(run_case(*args.case, gmres_tolerance=args.gmres_tolerance)))
         return
     if args.scale:
-        scale(args.scale_size)
+        scale(args.scale_size, Path(args.out))
         return
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)

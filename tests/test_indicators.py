@@ -211,6 +211,8 @@ def test_flow_indicator_at_hydrostatic_rest(tmp_path):
     assert np.sqrt(np.sum(ind["flow"] ** 2)) < 1e-10
     assert ind["fracture_flow"].shape == (model.mdg.fracture.num_cells,)
     assert np.sqrt(np.sum(ind["fracture_flow"] ** 2)) < 1e-10  # the fractures at rest too
+    assert ind["fracture_interface_flow"].shape == (model.mdg.fracture.num_cells,)
+    assert np.sqrt(np.sum(ind["fracture_interface_flow"] ** 2)) < 1e-10  # tr p = p_f, v_m = 0
     assert np.sqrt(np.sum(ind["mechanics"] ** 2)) > 1e-4  # the lithostatic gradient: h |grad sigma| (see Limits)
 
 
@@ -366,7 +368,65 @@ def test_run_summary_has_the_indicators_of_the_final_state(tmp_path, capsys):
     assert cli.main(["run", str(p), "--json"]) == 0
     s = json.loads(capsys.readouterr().out)
     x0, after = s["error_indicators"], s["run"]["error_indicators"]
-    assert {"flow", "fracture_flow", "mechanics", "fracture_mechanics"} <= set(after)
+    assert {"flow", "fracture_flow", "fracture_interface_flow", "mechanics", "fracture_mechanics"} <= set(after)
     assert x0["fracture_flow"]["estimate"] < 1e-8 and x0["flow"]["estimate"] < 1e-8
+    assert x0["fracture_interface_flow"]["estimate"] < 1e-8
     assert after["fracture_flow"]["estimate"] > 1e-3 and after["flow"]["estimate"] > 1e-3
+    assert after["fracture_interface_flow"]["estimate"] > 1e-4
     assert after["fracture_flow"]["cells"] == s["mesh"]["fracture_cells"]
+
+
+def test_coupled_flow_estimator_is_the_energy_error_on_the_manufactured_case():
+    """VERIFICATION 2b (matrix, fracture and interface flow; Varela et al. 2022): the matrix and
+    fracture diffusive-flux indicators and the interface-law indicator together satisfy the
+    hypercircle identity of the coupled problem: sum eta^2 is the energy error of the
+    reconstruction (s_h, s_f; sigma_h, sigma_f, lambda_h) against the exact solution, interface
+    terms (||lambda - lambda_h||^2 + ||(tr p - p_f) - (tr s_h - s_f)||^2) included. The
+    effectivity differs from 1 only by the source oscillation (f - Pi0 f) and the P1 interpolation
+    of the Dirichlet data, O(h) relative: measured 0.9921, 0.9945, 0.9969, 0.9985 at h = 1/8 ...
+    1/64 with the wall nodes from the interface law (``wall_potential_nodes``; 0.9908, 0.9943, ...
+    with the matrix-only Oswald average: the identity holds for either). The interface part alone
+    tracks its error: 8.36e-4 / 8.50e-4, 3.504e-4 / 3.514e-4, 1.612e-4 / 1.613e-4."""
+    from coupled_estimator import coupled_estimate
+    from refstate_dfm.geometry.cleanup import clean_network
+    from refstate_dfm.geometry.mesher import mesh_network
+    from refstate_dfm.grids.mdgrid import build_mdgrid
+    from test_fracture_flow import UNIT, refine
+
+    net, _ = clean_network(np.array([[0.5, 0.25, 0.5, 0.75]]), UNIT, 1e-6)
+    mesh = mesh_network(net, UNIT, 1 / 8, 1 / 8)
+    eff, itf = [], []
+    for level in range(3):
+        for walls in (True, False) if level == 0 else (True,):
+            d = coupled_estimate(build_mdgrid(mesh, UNIT), walls=walls)
+            eta = d["eta_matrix"] + d["eta_fracture"] + d["eta_interface"]
+            err = d["err_matrix"] + d["err_fracture"] + d["err_interface"]
+            if walls:
+                eff.append(np.sqrt(eta / err))
+                itf.append(np.sqrt(d["eta_interface"] / d["err_interface"]))
+            else:  # the identity does not depend on the (conforming) reconstruction
+                assert abs(1.0 - np.sqrt(eta / err)) < 0.015
+        mesh = refine(mesh)
+    print("coupled effectivity:", np.round(eff, 4), "interface part:", np.round(itf, 4))
+    dev = np.abs(1.0 - np.array(eff))
+    assert dev[0] < 0.015 and np.all(dev[1:] < 0.75 * dev[:-1])  # -> 1 at O(h)
+    assert np.all(np.abs(1.0 - np.array(itf)) < 0.05)
+
+
+def test_interface_indicator_on_a_well_coupled_fracture(tmp_path):
+    """A conductive fracture in a tight matrix (interface coefficient 2 kappa_perp / a far above
+    K / h): with the matrix wall nodes from the interface law the interface block is small beside
+    the flow blocks (measured 6.9e-4 against 0.28 and 0.097); with the matrix-only reconstruction
+    it was 8.9 (relative to the coupled flux norm), the O(h) mismatch of two independent P1
+    potentials times c^{1/2}, not an error of the solution."""
+    from refstate_dfm.model import build
+    from refstate_dfm.scene import load_scene
+    from test_adapt import FLOW_SCENE
+
+    p = tmp_path / "flow.toml"
+    p.write_text(FLOW_SCENE.replace("h_fracture = 0.5", "h_fracture = 1.0").replace("h_far = 2.0", "h_far = 4.0"))
+    model = build(load_scene(p))
+    init = model.initialize()
+    s = indicator_summary(error_indicators(model, init.reference))
+    assert s["fracture_interface_flow"]["cells"] == model.mdg.fracture.num_cells
+    assert 0 < s["fracture_interface_flow"]["estimate"] < 0.01 * s["flow"]["estimate"]

@@ -56,7 +56,8 @@ __all__ = ["flow_indicator", "stress_jump_indicator", "error_indicators", "indic
            "size_field", "adapt", "AdaptResult", "two_level", "sneddon_stress", "crack_run",
            "flow_manufactured_run", "cell_size", "crack_adapt", "combined_matrix_indicator", "potential_nodes",
            "rt0_flux", "flux_norm", "wall_traction_from_contact", "compression_stress",
-           "fracture_flow_indicator", "fracture_flux_norm"]
+           "fracture_flow_indicator", "fracture_flux_norm", "fracture_potential_nodes", "interface_flow_indicator",
+           "wall_potential_nodes"]
 
 # 7-point degree-5 rule on the reference triangle (Dunavant): barycentric points and weights
 _A1, _B1 = 0.059715871789770, 0.470142064105115
@@ -188,15 +189,17 @@ def rt0_flux(g: Grid, flux: np.ndarray, x: np.ndarray) -> np.ndarray:
 
 def flow_indicator(g: Grid, flux: np.ndarray, potential: np.ndarray, permeability: np.ndarray | float, *,
                    dirichlet_faces: np.ndarray | None = None, dirichlet_values: np.ndarray | None = None,
-                   ) -> np.ndarray:
+                   nodes: np.ndarray | None = None) -> np.ndarray:
     """Diffusive-flux indicator per cell (module docstring): ``|| K^{1/2} grad s_h + K^{-1/2} sigma_h ||_K``.
 
     ``flux`` (Nf,): face-integrated flux ``-K grad(potential) . n |f|`` (per unit mobility);
     ``potential`` (Nc,): cell values; ``permeability``: isotropic K (scalar or (Nc,)).
-    ``dirichlet_faces`` / ``dirichlet_values`` (Nf,): where the potential is prescribed.
+    ``dirichlet_faces`` / ``dirichlet_values`` (Nf,): where the potential is prescribed;
+    ``nodes``: the node values of ``s_h`` if already computed (:func:`potential_nodes` of the same
+    arguments).
     """
     K = np.broadcast_to(np.asarray(permeability, dtype=float), (g.num_cells,))
-    s = potential_nodes(g, flux, potential, K, dirichlet_faces, dirichlet_values)
+    s = potential_nodes(g, flux, potential, K, dirichlet_faces, dirichlet_values) if nodes is None else nodes
     grad = _p1_gradient(g, s)
     mids = 0.5 * (g.nodes[g.cell_nodes] + g.nodes[np.roll(g.cell_nodes, -1, axis=1)])  # (Nc, 3, 2)
     sig = rt0_flux(g, flux, mids)
@@ -240,6 +243,21 @@ def fracture_flow_indicator(fracture, geom, flux: np.ndarray, potential: np.ndar
     nc = fracture.num_cells
     T = np.broadcast_to(np.asarray(transmissivity, dtype=float), (nc,))
     s0, s1 = _end_fluxes(geom, flux, nc)
+    L = geom.half_distance.reshape(nc, 2).sum(axis=1)
+    sh = fracture_potential_nodes(fracture, geom, flux, potential, T, dirichlet_potential=dirichlet_potential)
+    grad = (sh[fracture.cell_nodes[:, 1]] - sh[fracture.cell_nodes[:, 0]]) / L
+    r0, rm, r1 = (T * grad + s0), (T * grad + 0.5 * (s0 + s1)), (T * grad + s1)
+    return np.sqrt(L / 6.0 * (r0**2 + 4.0 * rm**2 + r1**2) / T)
+
+
+def fracture_potential_nodes(fracture, geom, flux: np.ndarray, potential: np.ndarray, transmissivity, *,
+                             dirichlet_potential: np.ndarray | None = None) -> np.ndarray:
+    """Node values (``fracture.nodes``) of the P1 potential ``s_h`` along the network of
+    :func:`fracture_flow_indicator`: the local potentials ``p~_c`` at the ends meeting at a node,
+    averaged with the weights ``t_e = T_c / d_e``; Dirichlet nodes take the data."""
+    nc = fracture.num_cells
+    T = np.broadcast_to(np.asarray(transmissivity, dtype=float), (nc,))
+    s0, s1 = _end_fluxes(geom, flux, nc)
     d = geom.half_distance.reshape(nc, 2)
     L, sc = d.sum(axis=1), d[:, 0]
 
@@ -258,9 +276,63 @@ def fracture_flow_indicator(fracture, geom, flux: np.ndarray, potential: np.ndar
         val = np.bincount(dn, np.asarray(dirichlet_potential, dtype=float), nn)
         hit = cnt > 0
         sh[hit] = val[hit] / cnt[hit]
-    grad = (sh[fracture.cell_nodes[:, 1]] - sh[fracture.cell_nodes[:, 0]]) / L
-    r0, rm, r1 = (T * grad + s0), (T * grad + 0.5 * (s0 + s1)), (T * grad + s1)
-    return np.sqrt(L / 6.0 * (r0**2 + 4.0 * rm**2 + r1**2) / T)
+    return sh
+
+
+def _wall_fracture_nodes(mdg) -> tuple[np.ndarray, np.ndarray]:
+    """(Nm, 2) nodes of each wall face and (Nm, 2) the fracture nodes at the same points (the
+    wall face and its fracture cell coincide; the nearer end of the cell)."""
+    g, fr, itf = mdg.matrix, mdg.fracture, mdg.interface
+    fn = g.face_nodes[itf.matrix_face]
+    cn = fr.cell_nodes[itf.fracture_cell]
+    flip = np.linalg.norm(g.nodes[fn[:, 0]] - fr.nodes[cn[:, 0]], axis=1) > \
+        np.linalg.norm(g.nodes[fn[:, 0]] - fr.nodes[cn[:, 1]], axis=1)
+    return fn, np.where(flip[:, None], cn[:, ::-1], cn)
+
+
+def wall_potential_nodes(mdg, matrix_nodes: np.ndarray, fracture_nodes: np.ndarray, v_m: np.ndarray,
+                         coefficient, keep: np.ndarray | None = None) -> np.ndarray:
+    """The matrix P1 potential with its wall nodes set from the interface law: at every node of a
+    wall face, ``s_f + lambda_h / c`` (the fracture potential there plus the potential difference
+    the discrete interface flux carries, ``lambda_h = v_m / |m|``), averaged over the wall faces
+    meeting at the node; nodes in ``keep`` (Dirichlet data) are left. Any potential continuous on
+    each side keeps the coupled hypercircle identity; this one makes the interface residual of
+    :func:`interface_flow_indicator` the variation of ``lambda_h / c`` only, so that a large ``c``
+    (a nearly pressure-continuous interface) does not turn the O(h) mismatch of two independent
+    reconstructions into an interface error of size c^{1/2} h |grad p|."""
+    itf = mdg.interface
+    c = np.broadcast_to(np.asarray(coefficient, dtype=float), (itf.num_cells,))
+    fn, cn = _wall_fracture_nodes(mdg)
+    val = fracture_nodes[cn] + (np.asarray(v_m, dtype=float) / itf.cell_volumes / c)[:, None]
+    n = matrix_nodes.size
+    cnt = np.bincount(fn.ravel(), minlength=n)
+    out = matrix_nodes.copy()
+    hit = cnt > 0
+    if keep is not None:
+        hit &= ~keep
+    out[hit] = np.bincount(fn.ravel(), val.ravel(), n)[hit] / cnt[hit]
+    return out
+
+
+def interface_flow_indicator(mdg, matrix_nodes: np.ndarray, fracture_nodes: np.ndarray, v_m: np.ndarray,
+                             coefficient) -> np.ndarray:
+    """Interface-law indicator per mortar cell (the coupling term of the mixed-dimensional
+    estimator, Varela et al. 2022): ``|| c^{-1/2} (lambda_h - c (tr s_h - s_f)) ||_m`` with
+    ``lambda_h = v_m / |m|`` the interface flux density, ``c`` the law's ``coefficient`` per unit
+    wall length (eq. (4d): ``lambda = c (tr p - p_f)``), ``tr s_h`` the matrix P1 potential
+    (``matrix_nodes``, :func:`potential_nodes`) on the wall face and ``s_f`` the fracture one
+    (``fracture_nodes``, :func:`fracture_potential_nodes`) at the same points (the wall face and
+    its fracture cell coincide). Simpson's rule is exact (quadratic integrand). With the matrix
+    and fracture flux indicators it completes the hypercircle identity of the coupled problem:
+    ``sum eta^2`` is the energy error of the reconstruction, interface terms included."""
+    itf = mdg.interface
+    c = np.broadcast_to(np.asarray(coefficient, dtype=float), (itf.num_cells,))
+    fn, cn = _wall_fracture_nodes(mdg)
+    jump = matrix_nodes[fn] - fracture_nodes[cn]  # tr s_h - s_f at the two ends
+    lam = np.asarray(v_m, dtype=float) / itf.cell_volumes
+    r0, r1 = lam - c * jump[:, 0], lam - c * jump[:, 1]
+    rm = 0.5 * (r0 + r1)
+    return np.sqrt(itf.cell_volumes / 6.0 * (r0**2 + 4.0 * rm**2 + r1**2) / c)
 
 
 def fracture_flux_norm(fracture, geom, flux: np.ndarray, transmissivity, factor=1.0) -> float:
@@ -326,7 +398,15 @@ def error_indicators(model, ref, dx: np.ndarray | None = None, *, relative: bool
             phi, k_eff = p - rho * (g.cell_centers @ gvec), K
             dvals[fc] = bcp.values[fc] - rho[g.face_cells[fc, 0]] * (g.face_centers[fc] @ gvec)
         # in the units of ||K^{-1/2} q|| in both forms: || K^{-1/2} (k_eff grad s_h + sigma_h) ||_K
-        ef = flow_indicator(g, q, phi, k_eff, dirichlet_faces=dfaces, dirichlet_values=dvals) * np.sqrt(k_eff / K)
+        s_nodes = potential_nodes(g, q, phi, k_eff, dfaces, dvals)
+        if model.has_fractures:  # the coupled reconstruction: wall nodes from the interface law
+            eta_f, sf_nodes, nf = _fracture_flow(model, ref, dx, relative)
+            st = model.interface_potential_flux(ref, dx)
+            c_pot = st["coefficient"] * st["density"]  # per potential difference
+            keep = np.zeros(g.num_nodes, dtype=bool)
+            keep[g.face_nodes[fc].ravel()] = True
+            s_nodes = wall_potential_nodes(mdg, s_nodes, sf_nodes, st["flux"], c_pot, keep)
+        ef = flow_indicator(g, q, phi, k_eff, nodes=s_nodes) * np.sqrt(k_eff / K)
         if relative:
             # the flux norm, floored by the buoyancy flux ||K^{1/2} rho g|| and by the flux of a
             # 1e-6 t_char pressure drop across the domain: a state at rest is not divided by round-off
@@ -338,7 +418,14 @@ def error_indicators(model, ref, dx: np.ndarray | None = None, *, relative: bool
             ef = ef / max(flux_norm(g, q, K), floor)
         out["flow"] = ef
         if model.has_fractures:
-            out["fracture_flow"] = _fracture_flow(model, ref, dx, relative)
+            out["fracture_flow"] = eta_f
+            ei, ni = _interface_flow(model, st, s_nodes, sf_nodes)
+            if relative:
+                # the interface term is relative to the coupled flux norm (matrix, fractures and
+                # interface: one energy norm, the blocks share its units), with the matrix's floor;
+                # its own norm vanishes where the coupling is weak
+                ei = ei / max(float(np.sqrt(flux_norm(g, q, K) ** 2 + nf**2 + ni**2)), floor)
+            out["fracture_interface_flow"] = ei
     return out
 
 
@@ -351,7 +438,8 @@ def indicator_blocks(model) -> tuple[str, ...]:
     """The indicator blocks :func:`error_indicators` gives for ``model`` (by its effects)."""
     frac = bool(model.has_fractures)
     return tuple(name for name, on in (("mechanics", model.mech), ("fracture_mechanics", model.mech and frac),
-                                       ("flow", model.flow), ("fracture_flow", model.flow and frac)) if on)
+                                       ("flow", model.flow), ("fracture_flow", model.flow and frac),
+                                       ("fracture_interface_flow", model.flow and frac)) if on)
 
 
 def _fracture_flow(model, ref, dx, relative: bool) -> np.ndarray:
@@ -363,14 +451,32 @@ def _fracture_flow(model, ref, dx, relative: bool) -> np.ndarray:
     T, rho = st["transmissivity"], st["density"]
     eta = fracture_flow_indicator(fr, geom, st["flux"], st["potential"], T,
                                   dirichlet_potential=st["dirichlet_potential"]) * rho
+    nodes = fracture_potential_nodes(fr, geom, st["flux"], st["potential"], T,
+                                     dirichlet_potential=st["dirichlet_potential"])
+    norm = fracture_flux_norm(fr, geom, st["flux"], T, rho)
     if not relative:
-        return eta
+        return eta, nodes, norm
     x0, y0, x1, y1 = model.mdg.box
     length = fr.cell_volumes
     gnorm = float(np.linalg.norm(model.operators["flow"].gravity))
     floor = max(float(np.sqrt(np.sum(length * T * rho**2))) * gnorm,
                 1e-6 * model.params.t_char / float(np.hypot(x1 - x0, y1 - y0)) * float(np.sqrt(np.sum(length * T))))
-    return eta / max(fracture_flux_norm(fr, geom, st["flux"], T, rho), floor)
+    return eta / max(norm, floor), nodes, norm
+
+
+def _interface_flow(model, st: dict, matrix_nodes: np.ndarray, fracture_nodes: np.ndarray) -> tuple[np.ndarray, float]:
+    """The interface-law indicator of the state per fracture cell (both sides, root sum of
+    squares) in the units of ||c^{-1/2} lambda|| (c the law's coefficient per unit wall length;
+    the units of the matrix and fracture flow blocks), and that norm of the interface flux. The
+    potentials are those of the scene's gravity form: their difference is one of pressures over
+    the fracture density (potential form) or, for a compressible fluid in the cell form, up to
+    (rho_K - rho_c) g.x. ``st``: ``Model.interface_potential_flux`` of the state."""
+    itf, fr = model.mdg.interface, model.mdg.fracture
+    c, rho = st["coefficient"], st["density"]
+    eta_m = interface_flow_indicator(model.mdg, matrix_nodes, fracture_nodes, st["flux"], c * rho) * np.sqrt(rho)
+    m = itf.cell_volumes
+    return np.sqrt(np.bincount(itf.fracture_cell, eta_m**2, fr.num_cells)), \
+        float(np.sqrt(np.sum((st["flux"] / m) ** 2 * m / c)))
 
 
 def indicator_summary(ind: dict[str, np.ndarray]) -> dict[str, dict[str, float]]:

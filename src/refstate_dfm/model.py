@@ -577,6 +577,13 @@ class Model:
         ev = self.evaluation(d, d, ref, np.inf, jacobian=False)
         return self.part("flow").fracture_potential_flux(self, ev)
 
+    def interface_potential_flux(self, ref: ReferenceState, dx: np.ndarray | None = None) -> dict[str, np.ndarray]:
+        """The interface flux v_m of the state X0 + dX with its law's coefficient per unit wall
+        length and the fracture density (``Flow.interface_potential_flux``)."""
+        d = np.zeros(self.unknowns.total) if dx is None else dx
+        ev = self.evaluation(d, d, ref, np.inf, jacobian=False)
+        return self.part("flow").interface_potential_flux(self, ev)
+
     def export(self, ref: ReferenceState, out_dir, dx: np.ndarray | None = None) -> list[Path]:
         """VTU files of the state (matrix and fracture fields) via meshio."""
         from .io.vtk import write_mdgrid

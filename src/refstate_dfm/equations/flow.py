@@ -455,14 +455,20 @@ def interface_flux(ops: FlowOperators, fluid: Fluid, v_m: AdLike, p: AdLike, p_f
     data); ``a_hydr`` per fracture cell (AdArray or array), ``kappa_perp`` scalar, per fracture
     cell or per mortar cell. No gravity term (module docstring).
     """
+    tr = matrix_pressure_trace(ops, fluid, p, v_m, bc_values=bc_values, temperature=temperature)
+    dp = tr - ops.fracture_to_mortar @ p_f
+    return v_m - interface_coefficient(ops, a_hydr, kappa_perp) * dp
+
+
+def interface_coefficient(ops: FlowOperators, a_hydr: AdLike, kappa_perp: np.ndarray | float) -> AdLike:
+    """The interface law's coefficient per mortar cell, ``|m| κ⊥ 2 / a_hydr`` (eq. (4d): ``v_m =
+    coefficient (tr p − p_f)``); ``a_hydr`` per fracture cell, ``kappa_perp`` scalar, per fracture
+    cell or per mortar cell."""
     itf = ops.mdg.interface
     k = np.asarray(kappa_perp, dtype=float)
     if k.ndim and k.size == ops.num_fracture_cells and k.size != itf.num_cells:
         k = k[itf.fracture_cell]
-    coef = 2.0 * itf.cell_volumes * k
-    tr = matrix_pressure_trace(ops, fluid, p, v_m, bc_values=bc_values, temperature=temperature)
-    dp = tr - ops.fracture_to_mortar @ p_f
-    return v_m - coef * dp / (ops.fracture_to_mortar @ a_hydr)
+    return (2.0 * itf.cell_volumes * k) / (ops.fracture_to_mortar @ a_hydr)
 
 
 # ---------------------------------------------------------------------------- the effect
@@ -694,6 +700,24 @@ class Flow(Effect):
         rho_d = rho[geom.face_cells[np.arange(geom.num_pairs, geom.num_faces), 0]]
         return {"flux": w, "potential": pf - rho * (fr.cell_centers @ gv), "transmissivity": T,
                 "density": np.ones(pf.size), "dirichlet_potential": pb[geom.dirichlet_index] - rho_d * xn}
+
+    def interface_potential_flux(self, model, ev: Evaluation) -> dict[str, np.ndarray]:
+        """The interface flux of the state ``ev`` for the a-posteriori indicators: ``flux`` v_m per
+        mortar cell (volumetric, per unit mobility), ``coefficient`` the law's ``κ⊥ 2 / a_hydr``
+        per unit wall length (:func:`interface_coefficient` over ``|m|``: ``v_m / |m| =
+        coefficient (tr p − p_f)``) and ``density`` of the fracture cell (the factor from a
+        difference of the potential form's potentials to one of pressures; ones in the cell form)."""
+        ops, fl = model.operators["flow"], model.fluid
+        itf = model.mdg.interface
+        a = ev.quantity("aperture_hydr")[0]
+        coef = np.asarray(_val(interface_coefficient(ops, a, ev.params.normal_permeability)), dtype=float)
+        pf = ev.X["p_f"].val
+        temp = ev.quantity("fluid_temperature") if ev.has("fluid_temperature") else None
+        rho = np.asarray(_val(fl.density(pf, _T(temp, "fracture"))), dtype=float) * np.ones(pf.size)
+        if ops.gravity_form != "potential":
+            rho = np.ones(pf.size)
+        return {"flux": ev.X["v_m"].val.copy(), "coefficient": coef / itf.cell_volumes,
+                "density": rho[itf.fracture_cell]}
 
     def darcy_flux(self, model, ev: Evaluation) -> np.ndarray:
         """Matrix Darcy flux per face without the mobility 1/mu of the state ``ev`` (see
