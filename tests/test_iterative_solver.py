@@ -220,7 +220,7 @@ def test_old_preconditioner_is_freed_and_mechanics_hierarchy_reused(monkeypatch)
     assert solver.krylov.amg_reused == len(solver._pc.amg) and solver.krylov.amg_builds == len(solver._pc.amg)
     state = {0: "open", 1: "slip", 2: "stick"}[int(np.bincount(solver._pc.mechanics.states).argmax())]
     other = _with_state(model, a, "open" if state != "open" else "stick")  # other constrained jumps
-    pc = BlockPreconditioner(block_layout(model), other, solver._pc.amg)
+    pc = BlockPreconditioner(block_layout(model), other, dict(solver._pc.amg))
     assert pc.amg["mechanics"] is not mech  # another pattern of the stage: rebuilt
 
 

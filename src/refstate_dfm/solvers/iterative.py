@@ -202,7 +202,9 @@ class _Amg:
     """An AMG hierarchy for matrix ``m`` (kept with the values it was built for). ``patches``
     (smoothed aggregation on 2 x 2 nodes): the nodes whose smoothing on the finest level is an
     overlapping Schwarz sweep over their neighbourhood (the node and the nodes its rows touch,
-    exact local solves); every other node is smoothed by symmetric block Gauss-Seidel."""
+    exact local solves), every other node is its own subdomain (block Gauss-Seidel in the same
+    sweep); the coarser levels by symmetric block Gauss-Seidel (pyamg takes a list of smoothers
+    as one per level)."""
 
     def __init__(self, m: sps.csr_matrix, kind: str, nullspace: np.ndarray | None = None,
                  patches: np.ndarray | None = None) -> None:
@@ -545,7 +547,8 @@ class _ContactMechanics:
 class BlockPreconditioner:
     """The block preconditioner of the module docstring for one matrix ``a``; ``reuse``: the AMG
     hierarchies of an earlier matrix's preconditioner (``BlockPreconditioner.amg``, by block), each
-    reused while its block changed by at most ``amg_rebuild_tol``."""
+    reused while its block changed by at most ``amg_rebuild_tol``; the dict is consumed (a
+    hierarchy not reused is removed from it and freed before its replacement is built)."""
 
     def __init__(self, layout: BlockLayout, a: sps.csr_matrix, reuse: dict[str, _Amg] | None = None,
                  amg_rebuild_tol: float = 0.1, stats: KrylovStats | None = None) -> None:
@@ -608,6 +611,9 @@ class BlockPreconditioner:
         if prev is not None and prev.changed(m) <= tol:
             self.stats.amg_reused += 1
             return prev
+        if prev is not None:  # not reusable: freed before the new one is built (peak memory)
+            del old[key], prev
+            gc.collect()
         t0 = time.perf_counter()
         out = _Amg(m, kind, nullspace, patches)
         self.stats.amg_builds += 1
@@ -758,7 +764,10 @@ class IterativeSolver:
         self.stats.seconds_analysis += self.krylov.seconds_amg - amg0
         self.stats.seconds_factorization += dt - (self.krylov.seconds_amg - amg0)
         info: dict = {}
-        abs_a = sps.csr_matrix((np.abs(a.data), a.indices, a.indptr), shape=a.shape)  # (shares a's pattern)
+
+        def floor(x: np.ndarray, b: np.ndarray) -> float:  # |A| |x| + |b| (|A| formed when asked)
+            abs_a = sps.csr_matrix((np.abs(a.data), a.indices, a.indptr), shape=a.shape)
+            return ROUNDOFF_BACKWARD * float(np.linalg.norm(abs_a @ np.abs(x) + np.abs(b)))
 
         def solve(b: np.ndarray) -> np.ndarray:
             b = np.asarray(b, dtype=np.float64)
@@ -772,7 +781,7 @@ class IterativeSolver:
             rtol = self.tolerance if nb == 0.0 else max(min(self.tolerance, self.atol / nb if self.atol > 0
                                                                 else self.tolerance), ROUNDOFF_RTOL)
             res = gmres_right(a.dot, pc, b, rtol=rtol, restart=self.restart, max_iterations=self.max_iterations,
-                              floor=lambda x: ROUNDOFF_BACKWARD * float(np.linalg.norm(abs_a @ np.abs(x) + np.abs(b))))
+                              floor=lambda x: floor(x, b))
             info["rtol"] = rtol
             self.krylov.seconds_krylov += time.perf_counter() - t1
             self.krylov.iterations.append(res.iterations)
