@@ -192,20 +192,23 @@ def test_schwarz_inverses_are_pyamgs_and_handle_singular_blocks():
     assert np.allclose(inv1.reshape(4, 4), np.linalg.pinv(sing.toarray()))
 
 
-def test_old_preconditioner_is_freed_and_mechanics_hierarchy_reused(monkeypatch):
-    """A new matrix frees the old preconditioner (only its AMG hierarchies survive, for reuse:
-    3 live preconditioners were measured at 1.7 GB instead of 0.9 GB at 35k cells); the mechanics
-    hierarchy is reused for a nearby matrix of the same pattern and rebuilt for another pattern."""
+def test_old_preconditioner_is_freed_and_flow_hierarchy_reused(monkeypatch):
+    """A new matrix frees the old preconditioner before the new one is built (3 live
+    preconditioners were measured at 1.7 GB instead of 0.9 GB at 35k cells); the flow hierarchy
+    is reused for a nearby matrix of the same pattern, the mechanics one is rebuilt (reuse made
+    the slip regime fall back to the direct solver, measured), and a hierarchy that is not reused
+    is dropped from the dict it came from."""
     import weakref
 
     from refstate_dfm.solvers import iterative
     from refstate_dfm.solvers.iterative import BlockPreconditioner
 
-    model, (a, r) = _jacobian()
+    model, (a, r) = _first_salt_cove_system()
     solver = IterativeSolver(block_layout(model))
     solver.factorize(a)(r)
     old = weakref.ref(solver._pc)
-    mech = solver._pc.amg["mechanics"]
+    flow = solver._pc.amg["flow"]
+    mech = solver._pc.mechanics.amg
     alive = []
 
     def build(*args, **kw):  # the old preconditioner is gone when the new one is built
@@ -213,15 +216,14 @@ def test_old_preconditioner_is_freed_and_mechanics_hierarchy_reused(monkeypatch)
         return BlockPreconditioner(*args, **kw)
 
     monkeypatch.setattr(iterative, "BlockPreconditioner", build)
-    solver.factorize(a * 1.01)(r)  # 1 % off: every hierarchy reused
+    solver.factorize(a * 1.01)(r)  # 1 % off
     monkeypatch.undo()
     assert alive == [False]
-    assert solver._pc.amg["mechanics"] is mech
-    assert solver.krylov.amg_reused == len(solver._pc.amg) and solver.krylov.amg_builds == len(solver._pc.amg)
-    state = {0: "open", 1: "slip", 2: "stick"}[int(np.bincount(solver._pc.mechanics.states).argmax())]
-    other = _with_state(model, a, "open" if state != "open" else "stick")  # other constrained jumps
-    pc = BlockPreconditioner(block_layout(model), other, dict(solver._pc.amg))
-    assert pc.amg["mechanics"] is not mech  # another pattern of the stage: rebuilt
+    assert solver._pc.amg["flow"] is flow and solver._pc.mechanics.amg is not mech
+    assert "mechanics" not in solver._pc.amg
+    reuse = dict(solver._pc.amg)
+    BlockPreconditioner(block_layout(model), a * 2.0, reuse)  # 100 % off: rebuilt, and dropped from reuse
+    assert "flow" not in reuse
 
 
 def test_fallback_warns_and_is_correct_and_can_be_disabled():

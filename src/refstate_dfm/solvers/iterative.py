@@ -265,9 +265,11 @@ def _schwarz_inverses(m: sps.csr_matrix, sub: np.ndarray, ptr: np.ndarray) -> tu
     """The inverses of the Schwarz subdomain blocks ``m[s][:, s]`` (``s`` the indices of one
     subdomain), row-major and concatenated as pyamg's ``inv_subblock`` / ``inv_subblock_ptr``:
     batched over the subdomains of each size (pyamg inverts them one by one in a Python loop, 1 s
-    of a 2 s setup at 7k cells). A block that the inverse does not reproduce (residual of
-    ``B A - I`` above 1e-8, near-singular) gets pyamg's pseudo-inverse, singular values below
-    pyamg's ``set_tol`` times the largest dropped."""
+    of a 2 s setup at 7k cells). A block whose smallest singular value is at most pyamg's
+    ``set_tol`` times its largest gets pyamg's pseudo-inverse (those singular values dropped), as
+    pyamg does; the test must be on the singular values, not on the residual of ``B A - I`` (an
+    exact inverse of a near-singular block passed a 1e-8 residual test and made the slip regime at
+    6/120 fall back to the direct solver 12 times, measured)."""
     from pyamg import amg_core
     from pyamg.util.params import set_tol
 
@@ -276,17 +278,17 @@ def _schwarz_inverses(m: sps.csr_matrix, sub: np.ndarray, ptr: np.ndarray) -> tu
     iptr[1:] = np.cumsum(size * size)
     blocks = np.zeros(int(iptr[-1]), dtype=m.dtype)
     amg_core.extract_subblocks(m.indptr, m.indices, m.data, blocks, iptr, sub, ptr, int(ptr.size - 1), m.shape[0])
+    rcond = set_tol(m.dtype)
     for s in np.unique(size):
         flat = iptr[:-1][size == s][:, None] + np.arange(s * s)
         blk = blocks[flat].reshape(-1, s, s)
-        with np.errstate(all="ignore"):
-            try:
-                inv = np.linalg.inv(blk)
-                bad = ~(np.abs(inv @ blk - np.eye(s)).max(axis=(1, 2)) <= 1e-8)
-            except np.linalg.LinAlgError:  # an exactly singular block in the batch
-                inv, bad = np.zeros_like(blk), np.ones(blk.shape[0], dtype=bool)
+        sv = np.linalg.svd(blk, compute_uv=False)
+        bad = ~(sv[:, -1] > rcond * sv[:, 0])  # pyamg's pseudo-inverse drops these singular values
+        inv = np.empty_like(blk)
+        if np.any(~bad):
+            inv[~bad] = np.linalg.inv(blk[~bad])
         if np.any(bad):
-            inv[bad] = np.linalg.pinv(blk[bad], rcond=set_tol(m.dtype))
+            inv[bad] = np.linalg.pinv(blk[bad], rcond=rcond)
         blocks[flat] = inv.reshape(-1, s * s)
     return blocks, iptr
 
@@ -602,8 +604,11 @@ class BlockPreconditioner:
         if self.g_rows.size != self.g_cols.size:
             raise LinearSolverError(f"iterative: {self.g_rows.size} interface rows (force_balance, contact) for "
                                     f"{self.g_cols.size} interface unknowns (u_m, lambda)")
+        # (the mechanics hierarchy is rebuilt for every matrix, not offered for reuse: reused
+        # within 10 % on the slip_ramped regime at 6/120 it gave 6 direct fallbacks instead of 0,
+        # 118 GMRES iterations per step instead of 102 — the slip cells' free directions turn
+        # without a change of pattern; measured 2026-12-17)
         self.mechanics = _ContactMechanics(self, a, old, tol)
-        self.amg["mechanics"] = self.mechanics.amg
 
     def _amg(self, key: str, m: sps.csr_matrix, kind: str, nullspace, old: dict, tol: float,
              patches: np.ndarray | None = None) -> _Amg:
