@@ -195,9 +195,9 @@ def test_schwarz_inverses_are_pyamgs_and_handle_singular_blocks():
 def test_old_preconditioner_is_freed_and_flow_hierarchy_reused(monkeypatch):
     """A new matrix frees the old preconditioner before the new one is built (3 live
     preconditioners were measured at 1.7 GB instead of 0.9 GB at 35k cells); the flow hierarchy
-    is reused for a nearby matrix of the same pattern, the mechanics one is rebuilt (reuse made
-    the slip regime fall back to the direct solver, measured), and a hierarchy that is not reused
-    is dropped from the dict it came from."""
+    is reused for a nearby matrix of the same pattern, the mechanics one is rebuilt (not offered
+    for reuse: BlockPreconditioner._setup_mechanics), and a hierarchy that is not reused is
+    dropped from the dict it came from."""
     import weakref
 
     from refstate_dfm.solvers import iterative

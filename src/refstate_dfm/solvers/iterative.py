@@ -267,9 +267,9 @@ def _schwarz_inverses(m: sps.csr_matrix, sub: np.ndarray, ptr: np.ndarray) -> tu
     batched over the subdomains of each size (pyamg inverts them one by one in a Python loop, 1 s
     of a 2 s setup at 7k cells). A block whose smallest singular value is at most pyamg's
     ``set_tol`` times its largest gets pyamg's pseudo-inverse (those singular values dropped), as
-    pyamg does; the test must be on the singular values, not on the residual of ``B A - I`` (an
-    exact inverse of a near-singular block passed a 1e-8 residual test and made the slip regime at
-    6/120 fall back to the direct solver 12 times, measured)."""
+    pyamg does. The other blocks get LAPACK's inverse, equal to pyamg's least-squares one to
+    round-off (8e-15 relative on Salt Cove); the slip regime is sensitive even to that
+    (docs/iterative_solvers.md: 12 direct fallbacks at 6/120 with these, none with pyamg's)."""
     from pyamg import amg_core
     from pyamg.util.params import set_tol
 
@@ -604,10 +604,12 @@ class BlockPreconditioner:
         if self.g_rows.size != self.g_cols.size:
             raise LinearSolverError(f"iterative: {self.g_rows.size} interface rows (force_balance, contact) for "
                                     f"{self.g_cols.size} interface unknowns (u_m, lambda)")
-        # (the mechanics hierarchy is rebuilt for every matrix, not offered for reuse: reused
-        # within 10 % on the slip_ramped regime at 6/120 it gave 6 direct fallbacks instead of 0,
-        # 118 GMRES iterations per step instead of 102 — the slip cells' free directions turn
-        # without a change of pattern; measured 2026-12-17)
+        # (the mechanics hierarchy is rebuilt for every matrix, not offered for reuse, as before
+        # 2026-12-17: the slip cells' free directions turn without a change of pattern, and a trial
+        # with reuse within 10 % gave 118 GMRES iterations per step and 6 direct fallbacks on the
+        # slip_ramped regime at 6/120, without it 131 and 12; that regime is round-off sensitive
+        # (docs/iterative_solvers.md), so the trial decides nothing, and the stick regime reused
+        # it once in 5 Newton steps at 2/60)
         self.mechanics = _ContactMechanics(self, a, old, tol)
 
     def _amg(self, key: str, m: sps.csr_matrix, kind: str, nullspace, old: dict, tol: float,
