@@ -16,7 +16,8 @@ the fracture normal permeability, ``rock.permeability = 4.29e-12``). Writes ``re
 ``--out``. ``--scale``: one initialization at ``--scale-size`` with the iterative solver, with
 progress on stderr (mesh, discretization, each Newton solve), the totals on stdout and in
 ``--out``/``scale.json`` (per Newton system: setup seconds, GMRES iterations and seconds, peak
-memory); run it under ``timeout`` (``--timeout`` bounds each ``--sizes`` case). Absolute
+memory; rewritten after every Newton system, ``finished`` false until the end); run it under
+``timeout`` (``--timeout`` bounds each ``--sizes`` case). Absolute
 times depend on the machine and its load (printed); read the ratios.
 Not a test.
 """
@@ -151,6 +152,10 @@ def scale(size: str, out: Path | None = None) -> None:
             peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
             steps.append({"setup_s": setup, "gmres_iterations": solver.krylov.iterations[-1],
                           "gmres_s": time.perf_counter() - t2, "peak_mb": peak, "load": _load()})
+            if out is not None:  # kept after every Newton system (a run stopped by a limit keeps them)
+                out.mkdir(parents=True, exist_ok=True)
+                (out / "scale.json").write_text(json.dumps({"size": size, "cells": nc, "build": built,
+                                                            "steps": steps, "finished": False}, indent=1) + "\n")
             print(f"[scale] GMRES {solver.krylov.iterations[-1]} iterations, {time.perf_counter() - t2:.1f} s; "
                   f"peak {peak:.0f} MB", file=sys.stderr, flush=True)
             return x
@@ -168,7 +173,7 @@ def scale(size: str, out: Path | None = None) -> None:
            "seconds_mesh": t.get("mesh"), "seconds_discretize": t.get("discretize"),
            "discretize_us_per_cell": 1e6 * t.get("discretize", 0) / nc,
            "peak_mb": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024, "build": built, "steps": steps,
-           "krylov": solver.krylov.to_dict(), "load": _load()}
+           "krylov": solver.krylov.to_dict(), "load": _load(), "finished": True}
     print(json.dumps(rec))
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
