@@ -415,7 +415,8 @@ def error_indicators(model, ref, dx: np.ndarray | None = None, *, relative: bool
             vol = g.cell_volumes
             floor = max(float(np.sqrt(np.sum(vol * K * rho**2))) * float(np.linalg.norm(gvec)),
                         1e-6 * model.params.t_char / diam * float(np.sqrt(np.sum(vol * K))))
-            ef = ef / max(flux_norm(g, q, K), floor)
+            nq = flux_norm(g, q, K)
+            ef = ef / max(nq, floor)
         out["flow"] = ef
         if model.has_fractures:
             out["fracture_flow"] = eta_f
@@ -424,7 +425,7 @@ def error_indicators(model, ref, dx: np.ndarray | None = None, *, relative: bool
                 # the interface term is relative to the coupled flux norm (matrix, fractures and
                 # interface: one energy norm, the blocks share its units), with the matrix's floor;
                 # its own norm vanishes where the coupling is weak
-                ei = ei / max(float(np.sqrt(flux_norm(g, q, K) ** 2 + nf**2 + ni**2)), floor)
+                ei = ei / max(float(np.sqrt(nq**2 + nf**2 + ni**2)), floor)
             out["fracture_interface_flow"] = ei
     return out
 

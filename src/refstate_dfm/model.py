@@ -566,22 +566,24 @@ class Model:
     def darcy_flux(self, ref: ReferenceState, dx: np.ndarray | None = None) -> np.ndarray:
         """Matrix Darcy flux per face of the state X0 + dX, without the mobility 1/mu:
         ``-K (grad p - rho g) . n |f|`` per unit depth; divide by mu for m^2/s."""
-        d = np.zeros(self.unknowns.total) if dx is None else dx
-        ev = self.evaluation(d, d, ref, np.inf, jacobian=False)
+        ev = self._state_evaluation(ref, dx)
         return self.part("flow").darcy_flux(self, ev)
 
     def fracture_potential_flux(self, ref: ReferenceState, dx: np.ndarray | None = None) -> dict[str, np.ndarray]:
         """The fracture TPFA flux of the state X0 + dX as a potential flow (flux per fracture face,
         cell and Dirichlet potentials, transmissivity; ``Flow.fracture_potential_flux``)."""
-        d = np.zeros(self.unknowns.total) if dx is None else dx
-        ev = self.evaluation(d, d, ref, np.inf, jacobian=False)
+        ev = self._state_evaluation(ref, dx)
         return self.part("flow").fracture_potential_flux(self, ev)
+
+    def _state_evaluation(self, ref: ReferenceState, dx: np.ndarray | None):
+        """The residual evaluation (no Jacobian) of the steady state X0 + dX, for the flux queries."""
+        d = np.zeros(self.unknowns.total) if dx is None else dx
+        return self.evaluation(d, d, ref, np.inf, jacobian=False)
 
     def interface_potential_flux(self, ref: ReferenceState, dx: np.ndarray | None = None) -> dict[str, np.ndarray]:
         """The interface flux v_m of the state X0 + dX with its law's coefficient per unit wall
         length and the fracture density (``Flow.interface_potential_flux``)."""
-        d = np.zeros(self.unknowns.total) if dx is None else dx
-        ev = self.evaluation(d, d, ref, np.inf, jacobian=False)
+        ev = self._state_evaluation(ref, dx)
         return self.part("flow").interface_potential_flux(self, ev)
 
     def export(self, ref: ReferenceState, out_dir, dx: np.ndarray | None = None) -> list[Path]:

@@ -717,10 +717,10 @@ class Flow(Effect):
         a = ev.quantity("aperture_hydr")[0]
         coef = np.asarray(_val(interface_coefficient(ops, a, ev.params.normal_permeability)), dtype=float)
         pf = ev.X["p_f"].val
-        temp = ev.quantity("fluid_temperature") if ev.has("fluid_temperature") else None
-        rho = np.asarray(_val(fl.density(pf, _T(temp, "fracture"))), dtype=float) * np.ones(pf.size)
-        if ops.gravity_form != "potential":
-            rho = np.ones(pf.size)
+        rho = np.ones(pf.size)
+        if ops.gravity_form == "potential":
+            temp = ev.quantity("fluid_temperature") if ev.has("fluid_temperature") else None
+            rho = rho * np.asarray(_val(fl.density(pf, _T(temp, "fracture"))), dtype=float)
         return {"flux": ev.X["v_m"].val.copy(), "coefficient": coef / itf.cell_volumes,
                 "density": rho[itf.fracture_cell]}
 
