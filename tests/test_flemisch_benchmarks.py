@@ -73,6 +73,22 @@ def outflow(fb, sol) -> dict[str, float]:
     return {s: a + b for s, (a, b) in fb.boundary_fluxes(sol).items()}
 
 
+def assert_conserves_mass(fb, sol) -> None:
+    """The scheme is conservative: summed over all matrix and fracture cells, the interior and
+    interface fluxes cancel, so the net outflow equals the signed sum of the mass residuals that
+    Newton leaves (in the outflow's units: divided by the mobility rho/mu, constant as the fluid is
+    incompressible), to the round-off of summing n cell residuals of fluxes at most the outflow
+    (n eps max outflow; measured 1e-16 and 4e-24 in case 4), and is bounded by their moduli's sum."""
+    fluid = sol.model.fluid
+    assert fluid.compressibility == 0.0
+    flux = outflow(fb, sol)
+    net, scale = sum(flux.values()), max(abs(v) for v in flux.values())
+    eqs = sol.model.residual(sol.x, sol.x, sol.ref, np.inf, jacobian=False)
+    r = np.concatenate([eqs[k].val for k in ("matrix_mass", "fracture_mass")]) * fluid.viscosity / fluid.density_ref
+    assert abs(net - r.sum()) <= r.size * np.finfo(float).eps * scale
+    assert abs(net) <= np.abs(r).sum()
+
+
 # ---------------------------------------------------------------------------- case 2
 @pytest.mark.parametrize("variant", ["conductive", "blocking"])
 def test_case2_conserves_mass_and_satisfies_the_maximum_principle(fb, solved, variant) -> None:
@@ -84,8 +100,8 @@ def test_case2_conserves_mass_and_satisfies_the_maximum_principle(fb, solved, va
     # the inflow is the Neumann data: u.n = -1 on the unit-length left side
     assert left[0] == pytest.approx(-1.0, rel=1e-12) and left[1] == 0.0
     assert fl["top"] == (0.0, 0.0) and fl["bottom"] == (0.0, 0.0)
-    # out on the right, through the matrix faces and the two fracture ends there
-    assert abs(right[0] + right[1] - 1.0) <= 1e-8
+    # out on the right, through the matrix faces and the two fracture ends there, all of it
+    assert_conserves_mass(fb, sol)
     p, pf = sol.fields["pressure"], sol.fields["fracture_pressure"]
     # maximum principle: minimum on the Dirichlet side (p = 1), maximum next to the inflow side
     g = sol.model.mdg.matrix
@@ -137,8 +153,8 @@ def test_case3_conserves_mass_and_the_blocking_fractures_block(fb, solved, case,
     np.testing.assert_array_equal(f["fracture_permeability"], np.where(blocking, 1e-4, 1e4))
     flux = outflow(fb, sol)
     assert flux[inlet] < 0 < flux[outlet]
-    # inflow = outflow to the Newton tolerance (the no-flow sides carry nothing)
-    assert abs(flux[inlet] + flux[outlet]) <= 1e-8 * flux[outlet]
+    # inflow = outflow but for the mass residuals Newton leaves (the no-flow sides carry nothing)
+    assert_conserves_mass(fb, sol)
     # the pressure jump across a fracture: large across the blocking ones, small across the others
     jump = fb.wall_jumps(sol)
     main = np.isin(sol.model.mdg.fracture.segment, [3, 4])  # the benchmark's two blocking fractures
@@ -204,11 +220,8 @@ def test_case4_conserves_mass_and_satisfies_the_maximum_principle(fb, solved) ->
     flux = outflow(fb, sol)
     assert flux["top"] == 0.0 and flux["bottom"] == 0.0
     assert flux["left"] < 0 < flux["right"]
-    # the scheme is conservative: in + out is bounded by the mass-balance residuals Newton leaves
-    # (with K = 1e-14 m^2 the through-flow is only 6e-8: in + out measured 1.2e-14 with SuperLU)
-    eqs = sol.model.residual(sol.x, sol.x, sol.ref, np.inf, jacobian=False)
-    leftover = sum(float(np.abs(eqs[k].val).sum()) for k in ("matrix_mass", "fracture_mass"))
-    assert abs(flux["left"] + flux["right"]) <= leftover + 1e-12 * flux["right"]
+    # conservative (with K = 1e-14 m^2 the through-flow is only 6e-8, in + out 1.7e-20)
+    assert_conserves_mass(fb, sol)
     p, pf = sol.fields["pressure"], sol.fields["fracture_pressure"]
     assert 0.0 <= min(p.min(), pf.min()) and max(p.max(), pf.max()) <= 1013250.0
     np.testing.assert_array_equal(sol.fields["fracture_permeability"], 1e-8)
