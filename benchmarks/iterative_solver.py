@@ -4,7 +4,10 @@ Salt Cove: Krylov iterations per Newton step, time and peak memory, per mesh siz
     python benchmarks/iterative_solver.py [--sizes 6/120 4/80 2/60 1/10.8] [--regimes stick slip k1e6]
                                           [--solvers iterative pardiso] [--out docs/figures/iterative] [--append]
                                           [--gmres-tolerance 1e-10]
-    python benchmarks/iterative_solver.py --scale [--scale-size 0.5/1.5] [--out docs/figures/iterative]
+    python benchmarks/iterative_solver.py --scale [--scale-size 0.5/1.5] [--regime stick] [--systems N]
+                                          [--out docs/figures/iterative]
+    python benchmarks/iterative_solver.py --ladder --sizes 0.5/10.8 0.5/5 0.5/3 0.5/1.5 [--regimes stick k1e6]
+                                          [--systems 3]
 
 Every (size, regime, solver) runs in its own process (its peak resident memory is its own,
 ``resource.getrusage``). Sizes are ``h_fracture/h_far`` overrides of the demo Salt Cove scene
@@ -16,8 +19,10 @@ the fracture normal permeability, ``rock.permeability = 4.29e-12``). Writes ``re
 ``--out``. ``--scale``: one initialization at ``--scale-size`` with the iterative solver, with
 progress on stderr (mesh, discretization, each Newton solve), the totals on stdout and in
 ``--out``/``scale.json`` (per Newton system: setup seconds, GMRES iterations and seconds, peak
-memory; rewritten after every Newton system, ``finished`` false until the end); run it under
-``timeout`` (``--timeout`` bounds each ``--sizes`` case). Absolute
+memory; rewritten after every Newton system, ``finished`` false until the end; ``--systems``
+stops it after that many); run it under ``timeout`` (``--timeout`` bounds each ``--sizes`` case).
+``--ladder``: the Krylov growth with the mesh, the first ``--systems`` Newton systems of each
+(size, regime) by ``--scale`` in its own process, in ``ladder.json`` / ``ladder.txt``. Absolute
 times depend on the machine and its load (printed); read the ratios.
 Not a test.
 """
@@ -117,7 +122,12 @@ def _table(rows: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def scale(size: str, out: Path | None = None) -> None:
+class _Stopped(Exception):
+    """Raised by ``scale`` after its ``systems`` Newton systems."""
+
+
+def scale(size: str, out: Path | None = None, regime: str = "stick", systems: int | None = None,
+          name: str = "scale.json") -> None:
     import logging
 
     logging.basicConfig(level=logging.INFO, stream=sys.stderr, format="%(asctime)s %(name)s %(message)s")
@@ -125,7 +135,8 @@ def scale(size: str, out: Path | None = None) -> None:
     from refstate_dfm.cli import demo_scene
 
     hf, hfar = (float(v) for v in size.split("/"))
-    scene, _ = demo_scene({"mesh.h_fracture": hf, "mesh.h_far": hfar, "solver.linear_solver": "iterative"})
+    scene, _ = demo_scene({"mesh.h_fracture": hf, "mesh.h_far": hfar, "solver.linear_solver": "iterative",
+                           **REGIMES[regime]})
     t0 = time.perf_counter()
     model = rd.build(scene)
     nc = model.mdg.matrix.num_cells
@@ -154,19 +165,25 @@ def scale(size: str, out: Path | None = None) -> None:
                           "gmres_s": time.perf_counter() - t2, "peak_mb": peak, "load": _load()})
             if out is not None:  # kept after every Newton system (a run stopped by a limit keeps them)
                 out.mkdir(parents=True, exist_ok=True)
-                (out / "scale.json").write_text(json.dumps({"size": size, "cells": nc, "build": built,
-                                                            "steps": steps, "finished": False}, indent=1) + "\n")
+                (out / name).write_text(json.dumps({"size": size, "regime": regime, "cells": nc, "build": built,
+                                                     "steps": steps, "finished": False}, indent=1) + "\n")
             print(f"[scale] GMRES {solver.krylov.iterations[-1]} iterations, {time.perf_counter() - t2:.1f} s; "
                   f"peak {peak:.0f} MB", file=sys.stderr, flush=True)
+            if systems is not None and len(steps) >= systems:
+                raise _Stopped
             return x
 
         return call
 
     solver.factorize = logged
-    init = model.initialize()
+    try:
+        init = model.initialize()
+    except _Stopped:
+        print(f"[scale] stopped after {len(steps)} Newton systems (--systems)", file=sys.stderr, flush=True)
+        return
     total = time.perf_counter() - t0
     t = model.timings
-    rec = {"size": size, "cells": nc, "fracture_cells": model.mdg.fracture.num_cells,
+    rec = {"size": size, "regime": regime, "cells": nc, "fracture_cells": model.mdg.fracture.num_cells,
            "unknowns": model.unknowns.total, "converged": bool(init.converged),
            "newton": [h.newton_iterations for h in init.history], "seconds_total": total,
            "seconds_solve": t.get("solve"), "solve_share": t.get("solve", 0) / total,
@@ -177,7 +194,52 @@ def scale(size: str, out: Path | None = None) -> None:
     print(json.dumps(rec))
     if out is not None:
         out.mkdir(parents=True, exist_ok=True)
-        (out / "scale.json").write_text(json.dumps(rec, indent=1) + "\n")
+        (out / name).write_text(json.dumps(rec, indent=1) + "\n")
+
+
+def ladder(sizes: list[str], regimes: list[str], systems: int, out: Path, timeout: float) -> None:
+    """The first ``systems`` Newton systems of the initialization at each size and regime (each in
+    its own process, ``scale``), their GMRES iterations and the growth over the sizes: ``ladder.json``,
+    ``ladder.txt`` in ``out`` (per case ``ladder/<size>_<regime>.json``)."""
+    rows = []
+    for regime in regimes:
+        for size in sizes:
+            name = f"{size.replace('/', '_')}_{regime}.json"
+            cmd = [sys.executable, __file__, "--scale", "--scale-size", size, "--regime", regime,
+                   "--systems", str(systems), "--scale-file", name, "--out", str(out / "ladder")]
+            try:
+                p = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
+                err = None if p.returncode == 0 else p.stderr.strip()[-300:]
+            except subprocess.TimeoutExpired:
+                err = f"timeout {timeout} s"
+            f = out / "ladder" / name
+            rec = json.loads(f.read_text()) if f.exists() else {"size": size, "regime": regime, "steps": []}
+            its = [st["gmres_iterations"] for st in rec["steps"]]
+            row = {"size": size, "regime": regime, "cells": rec.get("cells"), "gmres_iterations": its,
+                   "gmres_s": [st["gmres_s"] for st in rec["steps"]], "setup_s": [st["setup_s"] for st in rec["steps"]],
+                   "peak_mb": max((st["peak_mb"] for st in rec["steps"]), default=None),
+                   "load": rec["steps"][-1]["load"] if rec["steps"] else _load(), "error": err}
+            rows.append(row)
+            print(json.dumps(row), flush=True)
+            (out / "ladder.json").write_text(json.dumps(rows, indent=1) + "\n")
+    (out / "ladder.txt").write_text(ladder_table(rows))
+
+
+def ladder_table(rows: list[dict]) -> str:
+    """The markdown table of ``ladder`` rows, per regime by cells (growth: mean over the smallest's)."""
+    import numpy as np
+
+    lines = ["| regime | h_f/h_far | matrix cells | GMRES iterations of the first Newton systems | mean | "
+             "mean / smallest size's | GMRES s per iteration | peak MB | load |", "|" + "---|" * 9]
+    for regime in dict.fromkeys(r["regime"] for r in rows):
+        rs = sorted((r for r in rows if r["regime"] == regime and r["gmres_iterations"]), key=lambda r: r["cells"])
+        base = np.mean(rs[0]["gmres_iterations"]) if rs else np.nan
+        for r in rs:
+            m = float(np.mean(r["gmres_iterations"]))
+            per = sum(r["gmres_s"]) / sum(r["gmres_iterations"])
+            lines.append(f"| {regime} | {r['size']} | {r['cells']} | {r['gmres_iterations']} | {m:.0f} | "
+                         f"{m / base:.2f} | {per:.2f} | {r['peak_mb']:.0f} | {r['load']} |")
+    return "\n".join(lines) + "\n"
 
 
 def main() -> None:
@@ -189,6 +251,12 @@ def main() -> None:
     ap.add_argument("--case", nargs=3, metavar=("SIZE", "REGIME", "SOLVER"), help=argparse.SUPPRESS)
     ap.add_argument("--scale", action="store_true")
     ap.add_argument("--scale-size", default="0.5/1.5")
+    ap.add_argument("--regime", default="stick", choices=list(REGIMES), help="--scale: the regime")
+    ap.add_argument("--systems", type=int, default=None,
+                    help="--scale: stop after this many Newton systems; --ladder: per case (default 3)")
+    ap.add_argument("--scale-file", default="scale.json", help="--scale: the record's file name in --out")
+    ap.add_argument("--ladder", action="store_true",
+                    help="the first --systems Newton systems at each of --sizes and --regimes (ladder.json)")
     ap.add_argument("--timeout", type=float, default=1500.0)
     ap.add_argument("--gmres-tolerance", type=float, default=None,
                     help="solver.gmres_tolerance of the Krylov solvers (default: the scene's)")
@@ -199,7 +267,10 @@ def main() -> None:
         print(json.dumps(run_case(*args.case, gmres_tolerance=args.gmres_tolerance)))
         return
     if args.scale:
-        scale(args.scale_size, Path(args.out))
+        scale(args.scale_size, Path(args.out), args.regime, args.systems, args.scale_file)
+        return
+    if args.ladder:
+        ladder(args.sizes, args.regimes, args.systems or 3, Path(args.out), args.timeout)
         return
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
