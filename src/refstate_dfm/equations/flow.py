@@ -457,23 +457,18 @@ def interface_flux(ops: FlowOperators, fluid: Fluid, v_m: AdLike, p: AdLike, p_f
     """
     tr = matrix_pressure_trace(ops, fluid, p, v_m, bc_values=bc_values, temperature=temperature)
     dp = tr - ops.fracture_to_mortar @ p_f
-    return v_m - _interface_conductance(ops, kappa_perp) * dp / (ops.fracture_to_mortar @ a_hydr)
-
-
-def _interface_conductance(ops: FlowOperators, kappa_perp: np.ndarray | float) -> np.ndarray:
-    """``2 |m| κ⊥`` per mortar cell (the interface law's coefficient times a_hydr)."""
-    itf = ops.mdg.interface
-    k = np.asarray(kappa_perp, dtype=float)
-    if k.ndim and k.size == ops.num_fracture_cells and k.size != itf.num_cells:
-        k = k[itf.fracture_cell]
-    return 2.0 * itf.cell_volumes * k
+    return v_m - interface_coefficient(ops, a_hydr, kappa_perp) * dp
 
 
 def interface_coefficient(ops: FlowOperators, a_hydr: AdLike, kappa_perp: np.ndarray | float) -> AdLike:
     """The interface law's coefficient per mortar cell, ``|m| κ⊥ 2 / a_hydr`` (eq. (4d): ``v_m =
     coefficient (tr p − p_f)``); ``a_hydr`` per fracture cell, ``kappa_perp`` scalar, per fracture
     cell or per mortar cell."""
-    return _interface_conductance(ops, kappa_perp) / (ops.fracture_to_mortar @ a_hydr)
+    itf = ops.mdg.interface
+    k = np.asarray(kappa_perp, dtype=float)
+    if k.ndim and k.size == ops.num_fracture_cells and k.size != itf.num_cells:
+        k = k[itf.fracture_cell]
+    return (2.0 * itf.cell_volumes * k) / (ops.fracture_to_mortar @ a_hydr)
 
 
 # ---------------------------------------------------------------------------- the effect
