@@ -3,7 +3,7 @@ Salt Cove: Krylov iterations per Newton step, time and peak memory, per mesh siz
 
     python benchmarks/iterative_solver.py [--sizes 6/120 4/80 2/60 1/10.8] [--regimes stick slip k1e6]
                                           [--solvers iterative pardiso] [--out docs/figures/iterative] [--append]
-                                          [--gmres-tolerance 1e-10]
+                                          [--gmres-tolerance 1e-10] [--network salt_cove|synthetic] [--plot]
     python benchmarks/iterative_solver.py --scale [--scale-size 0.5/1.5] [--regime stick] [--systems N]
                                           [--out docs/figures/iterative]
     python benchmarks/iterative_solver.py --ladder --sizes 0.5/10.8 0.5/5 0.5/3 0.5/1.5 [--regimes stick k1e6]
@@ -11,19 +11,23 @@ Salt Cove: Krylov iterations per Newton step, time and peak memory, per mesh siz
 
 Every (size, regime, solver) runs in its own process (its peak resident memory is its own,
 ``resource.getrusage``). Sizes are ``h_fracture/h_far`` overrides of the demo Salt Cove scene
-(``benchmarks/salt_cove_init.py``). Regimes: ``stick`` (the scene: friction 0.6), ``slip``
-(``fracture.friction = 0.1``), ``slip_ramped`` (friction 0.1 reached by the schedule 0.6, 0.4, 0.25,
-0.1 on a mesh with ``mesh.intersection_refinement = 0.3``), ``k1e6`` (matrix permeability 1e6 times
-the fracture normal permeability, ``rock.permeability = 4.29e-12``). Writes ``results.json``,
-``table.txt`` (markdown) and ``time_memory.png`` (time and memory vs cells, both solvers) to
-``--out``. ``--scale``: one initialization at ``--scale-size`` with the iterative solver, with
-progress on stderr (mesh, discretization, each Newton solve), the totals on stdout and in
-``--out``/``scale.json`` (per Newton system: setup seconds, GMRES iterations and seconds, peak
-memory; rewritten after every Newton system, ``finished`` false until the end; ``--systems``
-stops it after that many); run it under ``timeout`` (``--timeout`` bounds each ``--sizes`` case).
-``--ladder``: the Krylov growth with the mesh, the first ``--systems`` Newton systems of each
-(size, regime) by ``--scale`` in its own process, in ``ladder.json`` / ``ladder.txt``. Absolute
-times depend on the machine and its load (printed); read the ratios.
+(``benchmarks/salt_cove_init.py``); ``--network synthetic``: the same scene with the embedded
+network (``refstate_dfm.data.synthetic_network``: 5 fractures 50-90 m long, 8 crossings). Regimes:
+``stick`` (the scene: friction 0.6), ``slip`` (``fracture.friction = 0.1``), ``open``
+(``loads.hydrostatic_datum = 0``: the pore pressure hydrostatic from the surface exceeds the
+horizontal stress, the vertical fractures open), ``slip_ramped`` (friction 0.1 reached by the
+schedule 0.6, 0.4, 0.25, 0.1 on a mesh with ``mesh.intersection_refinement = 0.3``), ``k1e6``
+(matrix permeability 1e6 times the fracture normal permeability, ``rock.permeability = 4.29e-12``).
+Writes ``results.json``, ``table.txt`` (markdown) and ``time_memory.png`` (time and memory vs cells,
+both solvers) to ``--out`` (the plot adds ``--out``'s ladder and finished ``scale*.json`` runs;
+``--plot`` only redraws it). ``--scale``: one initialization at ``--scale-size`` with the iterative
+solver, with progress on stderr (mesh, discretization, each Newton solve), the totals on stdout and
+in ``--out``/``scale.json`` (per Newton system: setup seconds, GMRES iterations and seconds, peak
+memory; rewritten after every Newton system, ``finished`` false until the end; ``--systems`` stops
+it after that many); run it under ``timeout`` (``--timeout`` bounds each ``--sizes`` case).
+``--ladder``: the Krylov growth with the mesh, the first ``--systems`` Newton systems of each (size,
+regime) by ``--scale`` in its own process, in ``ladder.json`` / ``ladder.txt``. Absolute times
+depend on the machine and its load (printed); read the ratios.
 Not a test.
 """
 from __future__ import annotations
@@ -38,6 +42,9 @@ import time
 from pathlib import Path
 
 REGIMES = {"stick": {}, "slip": {"fracture.friction": 0.1}, "k1e6": {"rock.permeability": 4.29e-12},
+           # open-dominated: the pore pressure hydrostatic from the surface (examples/scenes/
+           # salt_cove_surface_datum.toml) exceeds the horizontal stress, the vertical fractures open
+           "open": {"loads.hydrostatic_datum": 0.0},
            # the slip regime reached as the direct solver reaches it at every size measured: the
            # friction lowered over the first iterations (homotopy, paper Remark 6) on a mesh
            # refined at the intersections (no 1-cell blocks; docs/iterative_solvers.md)
@@ -49,7 +56,8 @@ def _load() -> str:
     return " / ".join(f"{v:.1f}" for v in os.getloadavg())
 
 
-def run_case(size: str, regime: str, solver: str, gmres_tolerance: float | None = None) -> dict:
+def run_case(size: str, regime: str, solver: str, gmres_tolerance: float | None = None,
+             network: str = "salt_cove") -> dict:
     import refstate_dfm as rd
     from refstate_dfm.cli import demo_scene
 
@@ -57,7 +65,7 @@ def run_case(size: str, regime: str, solver: str, gmres_tolerance: float | None 
     over = {"mesh.h_fracture": hf, "mesh.h_far": hfar, "solver.linear_solver": solver, **REGIMES[regime]}
     if gmres_tolerance is not None and solver in ("iterative", "petsc"):
         over["solver.gmres_tolerance"] = gmres_tolerance
-    scene, _ = demo_scene(over)
+    scene, _ = demo_scene(over, synthetic=network == "synthetic")
     t0 = time.perf_counter()
     model = rd.build(scene)
     t_build = time.perf_counter() - t0
@@ -66,8 +74,8 @@ def run_case(size: str, regime: str, solver: str, gmres_tolerance: float | None 
     newton = [h.newton_iterations for h in init.history]
     k = getattr(model.solver, "krylov", None)
     last = init.history[-1] if init.history else None
-    out = {"size": size, "regime": regime, "solver": solver, "gmres_tolerance": scene.solver.gmres_tolerance,
-           "cells": model.mdg.matrix.num_cells,
+    out = {"size": size, "regime": regime, "solver": solver, "network": network,
+           "gmres_tolerance": scene.solver.gmres_tolerance, "cells": model.mdg.matrix.num_cells,
            "fracture_cells": model.mdg.fracture.num_cells, "unknowns": model.unknowns.total,
            "converged": bool(init.converged), "newton": newton, "seconds_total": total,
            "seconds_build": t_build, "seconds_solve": model.timings.get("solve", 0.0),
@@ -96,10 +104,24 @@ def _plot(rows: list[dict], out: Path) -> None:
         c = [r["cells"] for r in rs]
         ax[0].loglog(c, [r["seconds_solve"] / max(r["newton_steps"], 1) for r in rs], mk, label=solver)
         ax[1].loglog(c, [r["peak_mb"] for r in rs], mk, label=solver)
+    # beyond the LU: the ladder's first Newton systems and the finished --scale runs (iterative)
+    lad = json.loads((out / "ladder.json").read_text()) if (out / "ladder.json").exists() else []
+    lad = sorted((r for r in lad if r["regime"] == "stick" and r["gmres_iterations"]), key=lambda r: r["cells"])
+    if lad:
+        c = [r["cells"] for r in lad]
+        ax[0].loglog(c, [(sum(r["gmres_s"]) + sum(r["setup_s"])) / len(r["gmres_s"]) for r in lad], "o:",
+                     mfc="none", label="iterative, ladder (first Newton systems)")
+        ax[1].loglog(c, [r["peak_mb"] for r in lad], "o:", mfc="none", label="iterative, ladder (first Newton systems)")
+    for f in sorted(out.glob("scale*.json")):
+        r = json.loads(f.read_text())
+        if r.get("finished"):
+            lab = f"iterative, finished initialization ({r.get('network', 'salt_cove')})"
+            ax[0].loglog([r["cells"]], [r["seconds_solve"] / max(sum(r["newton"]), 1)], "*", ms=12, label=lab)
+            ax[1].loglog([r["cells"]], [r["peak_mb"]], "*", ms=12, label=lab)
     ax[0].set(xlabel="matrix cells", ylabel="linear-solve seconds per Newton step")
     ax[1].set(xlabel="matrix cells", ylabel="peak resident memory (MB)")
     for a in ax:
-        a.legend()
+        a.legend(fontsize=7)
         a.grid(True, which="both", alpha=0.3)
     fig.tight_layout()
     fig.savefig(out / "time_memory.png", dpi=120)
@@ -127,7 +149,7 @@ class _Stopped(Exception):
 
 
 def scale(size: str, out: Path | None = None, regime: str = "stick", systems: int | None = None,
-          name: str = "scale.json") -> None:
+          name: str = "scale.json", network: str = "salt_cove") -> None:
     import logging
 
     logging.basicConfig(level=logging.INFO, stream=sys.stderr, format="%(asctime)s %(name)s %(message)s")
@@ -136,12 +158,12 @@ def scale(size: str, out: Path | None = None, regime: str = "stick", systems: in
 
     hf, hfar = (float(v) for v in size.split("/"))
     scene, _ = demo_scene({"mesh.h_fracture": hf, "mesh.h_far": hfar, "solver.linear_solver": "iterative",
-                           **REGIMES[regime]})
+                           **REGIMES[regime]}, synthetic=network == "synthetic")
     t0 = time.perf_counter()
     model = rd.build(scene)
     nc = model.mdg.matrix.num_cells
     rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
-    print(f"[scale] built: {nc} matrix cells, {model.mdg.fracture.num_cells} fracture cells, "
+    print(f"[scale] {network}: {nc} matrix cells, {model.mdg.fracture.num_cells} fracture cells, "
           f"{model.unknowns.total} unknowns; mesh {model.timings['mesh']:.1f} s, discretize "
           f"{model.timings['discretize']:.1f} s ({1e6 * model.timings['discretize'] / nc:.1f} us/cell); "
           f"peak {rss:.0f} MB; load {_load()}", file=sys.stderr, flush=True)
@@ -165,7 +187,8 @@ def scale(size: str, out: Path | None = None, regime: str = "stick", systems: in
                           "gmres_s": time.perf_counter() - t2, "peak_mb": peak, "load": _load()})
             if out is not None:  # kept after every Newton system (a run stopped by a limit keeps them)
                 out.mkdir(parents=True, exist_ok=True)
-                (out / name).write_text(json.dumps({"size": size, "regime": regime, "cells": nc, "build": built,
+                (out / name).write_text(json.dumps({"size": size, "regime": regime, "network": network,
+                                                     "cells": nc, "build": built,
                                                      "steps": steps, "finished": False}, indent=1) + "\n")
             print(f"[scale] GMRES {solver.krylov.iterations[-1]} iterations, {time.perf_counter() - t2:.1f} s; "
                   f"peak {peak:.0f} MB", file=sys.stderr, flush=True)
@@ -183,7 +206,8 @@ def scale(size: str, out: Path | None = None, regime: str = "stick", systems: in
         return
     total = time.perf_counter() - t0
     t = model.timings
-    rec = {"size": size, "regime": regime, "cells": nc, "fracture_cells": model.mdg.fracture.num_cells,
+    rec = {"size": size, "regime": regime, "network": network, "cells": nc,
+           "fracture_cells": model.mdg.fracture.num_cells,
            "unknowns": model.unknowns.total, "converged": bool(init.converged),
            "newton": [h.newton_iterations for h in init.history], "seconds_total": total,
            "seconds_solve": t.get("solve"), "solve_share": t.get("solve", 0) / total,
@@ -197,7 +221,8 @@ def scale(size: str, out: Path | None = None, regime: str = "stick", systems: in
         (out / name).write_text(json.dumps(rec, indent=1) + "\n")
 
 
-def ladder(sizes: list[str], regimes: list[str], systems: int, out: Path, timeout: float) -> None:
+def ladder(sizes: list[str], regimes: list[str], systems: int, out: Path, timeout: float,
+           network: str = "salt_cove") -> None:
     """The first ``systems`` Newton systems of the initialization at each size and regime (each in
     its own process, ``scale``), their GMRES iterations and the growth over the sizes: ``ladder.json``,
     ``ladder.txt`` in ``out`` (per case ``ladder/<size>_<regime>.json``)."""
@@ -206,7 +231,8 @@ def ladder(sizes: list[str], regimes: list[str], systems: int, out: Path, timeou
         for size in sizes:
             name = f"{size.replace('/', '_')}_{regime}.json"
             cmd = [sys.executable, __file__, "--scale", "--scale-size", size, "--regime", regime,
-                   "--systems", str(systems), "--scale-file", name, "--out", str(out / "ladder")]
+                   "--systems", str(systems), "--scale-file", name, "--out", str(out / "ladder"),
+                   "--network", network]
             try:
                 p = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout)
                 err = None if p.returncode == 0 else p.stderr.strip()[-300:]
@@ -255,8 +281,13 @@ def main() -> None:
     ap.add_argument("--systems", type=int, default=None,
                     help="--scale: stop after this many Newton systems; --ladder: per case (default 3)")
     ap.add_argument("--scale-file", default="scale.json", help="--scale: the record's file name in --out")
+    ap.add_argument("--network", default="salt_cove", choices=["salt_cove", "synthetic"],
+                    help="the demo scene's network, or the embedded synthetic one "
+                         "(refstate_dfm.data.synthetic_network: 5 fractures, 8 crossings) in the same block")
     ap.add_argument("--ladder", action="store_true",
                     help="the first --systems Newton systems at each of --sizes and --regimes (ladder.json)")
+    ap.add_argument("--plot", action="store_true",
+                    help="only redraw time_memory.png from --out's results.json, ladder.json and scale*.json")
     ap.add_argument("--timeout", type=float, default=1500.0)
     ap.add_argument("--gmres-tolerance", type=float, default=None,
                     help="solver.gmres_tolerance of the Krylov solvers (default: the scene's)")
@@ -264,13 +295,16 @@ def main() -> None:
                     help="keep the rows of --out/results.json of other (size, regime, solver) cases")
     args = ap.parse_args()
     if args.case:
-        print(json.dumps(run_case(*args.case, gmres_tolerance=args.gmres_tolerance)))
+        print(json.dumps(run_case(*args.case, gmres_tolerance=args.gmres_tolerance, network=args.network)))
         return
     if args.scale:
-        scale(args.scale_size, Path(args.out), args.regime, args.systems, args.scale_file)
+        scale(args.scale_size, Path(args.out), args.regime, args.systems, args.scale_file, args.network)
         return
     if args.ladder:
-        ladder(args.sizes, args.regimes, args.systems or 3, Path(args.out), args.timeout)
+        ladder(args.sizes, args.regimes, args.systems or 3, Path(args.out), args.timeout, args.network)
+        return
+    if args.plot:
+        _plot(json.loads((Path(args.out) / "results.json").read_text()), Path(args.out))
         return
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -282,7 +316,7 @@ def main() -> None:
     for size in args.sizes:
         for regime in args.regimes:
             for solver in args.solvers:
-                cmd = [sys.executable, __file__, "--case", size, regime, solver]
+                cmd = [sys.executable, __file__, "--case", size, regime, solver, "--network", args.network]
                 if args.gmres_tolerance is not None:
                     cmd += ["--gmres-tolerance", str(args.gmres_tolerance)]
                 try:

@@ -227,6 +227,18 @@ def test_demo_scene_is_packaged():
     assert network in ("salt_cove", "synthetic")
 
 
+def test_demo_scene_with_the_synthetic_network_on_request(capsys):
+    """``synthetic=True`` (the benchmarks' ``--network synthetic``): the embedded network in the
+    same scene, without a data lookup and without the fallback's notice."""
+    from refstate_dfm.data import synthetic_network
+
+    scene, network = cli.demo_scene({"mesh.h_far": 80.0}, synthetic=True)
+    salt, _ = cli.demo_scene({"mesh.h_far": 80.0})
+    assert network == "synthetic" and capsys.readouterr().err == ""
+    np.testing.assert_array_equal(np.asarray(scene.fractures.segments), synthetic_network())
+    assert scene.domain == salt.domain and scene.rock == salt.rock and scene.loads == salt.loads
+
+
 # --------------------------------------------------------------------------------------------
 # the output helpers the CLI uses
 # --------------------------------------------------------------------------------------------

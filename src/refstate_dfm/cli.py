@@ -400,17 +400,19 @@ def _cmd_init_or_run(args: argparse.Namespace) -> int:
     return 0 if summary["converged"] else 1
 
 
-def demo_scene(overrides: dict[str, Any] | None = None) -> tuple[Scene, str]:
+def demo_scene(overrides: dict[str, Any] | None = None, *, synthetic: bool = False) -> tuple[Scene, str]:
     """The packaged Salt Cove scene at the demo resolution, and the network used
-    (``"salt_cove"``, or ``"synthetic"`` when the data can be neither found nor downloaded)."""
+    (``"salt_cove"``, or ``"synthetic"`` when the data can be neither found nor downloaded, or
+    when ``synthetic`` asks for the embedded network :func:`~refstate_dfm.data.synthetic_network`)."""
     resource = importlib.resources.files("refstate_dfm").joinpath("scenes/salt_cove.toml")
     text = resource.read_text(encoding="utf-8")
     merged = {**DEMO_OVERRIDES, **(overrides or {})}
-    try:
-        return load_scene_text(text, base_dir=Path(str(resource)).parent, overrides=merged), "salt_cove"
-    except DataError as e:
-        print(f"{PROG}: Salt Cove network unavailable ({e}); using an embedded synthetic "
-              f"network instead", file=sys.stderr)
+    if not synthetic:
+        try:
+            return load_scene_text(text, base_dir=Path(str(resource)).parent, overrides=merged), "salt_cove"
+        except DataError as e:
+            print(f"{PROG}: Salt Cove network unavailable ({e}); using an embedded synthetic "
+                  f"network instead", file=sys.stderr)
     raw = tomllib.loads(text)
     fractures = {k: v for k, v in raw.get("fractures", {}).items() if k not in ("file", "segments")}
     raw["fractures"] = {**fractures, "segments": synthetic_network().tolist()}
