@@ -255,14 +255,17 @@ def test_fixed_point_load_ramping_rescues_a_large_load() -> None:
 
 
 def test_naive_load_ramping_rescues_a_large_instantaneous_load() -> None:
-    """Naive initialization under a 200 MPa background shear with a budget of 4 Newton
-    iterations: its first (decoupled) step fails at the full load (no cuts: newton_failed,
-    'cycling' by the guard); with cutting, the load (boundary data, body force and the held
-    pressure) is ramped over decoupled steps (measured: 1 cut, load 0.5 then 1.0, 3 Newton
-    iterations each), then the coupled step finds equilibrium with 0 iterations. Measured on the
-    ungraded mesh (186 cells): with the tip grading of the [mesh] default (0.5, 198 cells) the
-    ramped steps cycle at a tip cell within the budget of 4 even at load 1/64."""
-    m = build(_scene("stress = [0.0, 0.0, 2.0e8]\n[solver]\nmax_newton_iterations = 4")
+    """Naive initialization under a 400 MPa background shear with a budget of 5 Newton
+    iterations: its first (decoupled) step fails at the full load (no cuts: newton_failed);
+    with cutting, the load (boundary data, body force and the held pressure) is ramped over
+    decoupled steps (measured: 1 cut, load 0.5 with 5 Newton iterations, then 1.0 with 3), then
+    the coupled step finds equilibrium with 0 iterations. Measured on the ungraded mesh (186
+    cells). The instance was 200 MPa with a budget of 4 (1 cut, 3 + 3 iterations) until the
+    packages of 2026-12-17 (numpy 2.4.6, scipy 1.17.1, pypardiso 0.4.7 with mkl 2026.2.2):
+    with them the same code needs 5 iterations at 200 MPa at once and its ramped steps cycle
+    within 4 even at load 1/64, with and without pardiso (a round-off-level change of the
+    semi-smooth Newton path at its kinks; at 800 MPa and 5: 4 cuts, loads 1/16 ... 1)."""
+    m = build(_scene("stress = [0.0, 0.0, 4.0e8]\n[solver]\nmax_newton_iterations = 5")
               .replace(**{"mesh.tip_refinement": 1.0}))
     off = m.initialize(method="naive", max_step_cuts=0)
     assert not off.converged and "newton_failed" in off.stop_reason
