@@ -292,7 +292,7 @@ def main() -> None:
     ap.add_argument("--gmres-tolerance", type=float, default=None,
                     help="solver.gmres_tolerance of the Krylov solvers (default: the scene's)")
     ap.add_argument("--append", action="store_true",
-                    help="keep the rows of --out/results.json of other (size, regime, solver) cases")
+                    help="keep the rows of --out/results.json of other (size, regime, solver, network) cases")
     args = ap.parse_args()
     if args.case:
         print(json.dumps(run_case(*args.case, gmres_tolerance=args.gmres_tolerance, network=args.network)))
@@ -310,9 +310,9 @@ def main() -> None:
     out.mkdir(parents=True, exist_ok=True)
     rows = []
     if args.append and (out / "results.json").exists():
-        new = {(sz, rg, sv) for sz in args.sizes for rg in args.regimes for sv in args.solvers}
+        new = {(sz, rg, sv, args.network) for sz in args.sizes for rg in args.regimes for sv in args.solvers}
         rows = [r for r in json.loads((out / "results.json").read_text())
-                if (r["size"], r["regime"], r["solver"]) not in new]
+                if (r["size"], r["regime"], r["solver"], r.get("network", "salt_cove")) not in new]
     for size in args.sizes:
         for regime in args.regimes:
             for solver in args.solvers:
