@@ -1,10 +1,11 @@
 """Where the fracture error lives (issue 18): the Salt Cove h_fracture ladder ungraded
 ("uniform", ``tip_refinement = intersection_refinement = 1``), with the library's default tip
 grading ("default", ``[mesh] tip_refinement``'s default) and with strong tip and intersection
-grading ("graded", ``--ratio``), errors split by region, against one ungraded reference.
+grading ("graded", ``--ratio``), errors split by region, against one reference (ungraded, or
+graded by ``--reference-ratio``).
 
     python benchmarks/fracture_error.py [--cache DIR] [--levels 2 1 0.5] [--refined 2 1]
-        [--ratio 0.05] [--reference 0.25] [--docs]
+        [--ratio 0.05] [--reference 0.25] [--reference-ratio 1] [--docs]
 
 Every run is a subprocess of the accuracy study (``refstate_dfm.studies.accuracy``, cached by
 key, the default forward run with its fixed, distributed injection source). Errors: relative L2
@@ -47,9 +48,12 @@ QUANTITY_NAMES = {"traction_n": "t_n", "traction_t": "|t_t|", "slip": "slip", "a
                   "pressure": "Δp_f"}
 
 
-def plan(scene, levels, refined, ratio, reference) -> StudyPlan:
+def plan(scene, levels, refined, ratio, reference, reference_ratio: float = 1.0) -> StudyPlan:
     off = (("mesh.tip_refinement", 1.0), ("mesh.intersection_refinement", 1.0))
-    ref = Config("reference", f"h_fracture={_fmt(reference)}", (("mesh.h_fracture", reference), *off))
+    graded_ref = (("mesh.tip_refinement", reference_ratio), ("mesh.intersection_refinement", reference_ratio))
+    ref = Config("reference", f"h_fracture={_fmt(reference)}" + (
+        f", refinement={_fmt(reference_ratio)}" if reference_ratio != 1.0 else ""),
+        (("mesh.h_fracture", reference), *graded_ref))
     configs = [ref]
     configs += [Config("uniform", f"h_fracture={_fmt(h)}", (("mesh.h_fracture", h), *off)) for h in levels]
     tip = Mesh().tip_refinement  # the library's default grading (tips only)
@@ -176,12 +180,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--refined", type=float, nargs="+", default=[2.0, 1.0])
     p.add_argument("--ratio", type=float, default=0.05)
     p.add_argument("--reference", type=float, default=0.25)
+    p.add_argument("--reference-ratio", type=float, default=1.0,
+                   help="tip and intersection refinement of the reference (1: ungraded, the default)")
     p.add_argument("--docs", action="store_true")
     p.add_argument("--out", default="fracture_error_study")
     args = p.parse_args(argv)
     scene = load_scene(args.scene)
     cache = Path(args.cache)
-    pl = plan(scene, args.levels, args.refined, args.ratio, args.reference)
+    pl = plan(scene, args.levels, args.refined, args.ratio, args.reference, args.reference_ratio)
     records = run_study(pl, cache)
     rows, arrays = rows_of(records, cache)
     data = Path("docs/data/accuracy") if args.docs else Path(args.out)

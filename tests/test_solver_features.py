@@ -1,7 +1,8 @@
 """Solver features for the hard cases (issue 9, item 3): each test fails without its feature.
 
 * state-cycling guard (``NewtonOptions.freeze_after``, scene ``solver.freeze_after``): freezing,
-  verification of the frozen state, the 'cycling' failure, the frozen residual branches (FD);
+  verification of the frozen state, its release after a stall (``release_after``), the 'cycling'
+  failure, the frozen residual branches (FD);
 * pseudo-time-step cutting and load ramping in the initializer (``initialization.max_step_cuts``,
   ``initialization.step_growth``, ``Parameters.load_factor``), both methods;
 * the constraint-aware line search (``solver.line_search``, ``Model.pressure_step_limit``);
@@ -151,6 +152,51 @@ def test_cycling_guard_on_the_contact_problem() -> None:
     assert res.converged and froze > 0
     states = check_coulomb(cm, res.x, cm.zeros(), 0.26)
     assert np.count_nonzero(states == SLIP) > 0 and np.count_nonzero(states == STICK) > 0
+
+
+def _stall_problem():
+    """One cell, the state x > 0: r = 1 + x^2 there (no root), arctan(x + 1) elsewhere (root -1)."""
+    forced = {"b": None}
+
+    def fun(x):
+        v = float(x[0])
+        b = forced["b"]
+        k = int(v > 0) if b is None or b[0] < 0 else int(b[0])
+        r, d = (1 + v * v, 2 * v) if k == 1 else (np.arctan(v + 1), 1 / (1 + (v + 1) ** 2))
+        return np.array([r]), sps.csr_matrix([[d]])
+
+    def freeze(b: np.ndarray) -> None:
+        forced["b"] = b.copy() if np.any(b >= 0) else None
+
+    return fun, freeze, lambda x: (x > 0).astype(int)
+
+
+def test_a_stalled_frozen_state_is_released() -> None:
+    """From x = 0.1 without line search the cell changes state twice (0.1 -> -4.95 -> 17.0) and
+    is frozen (freeze_after = 2) on the branch x > 0, whose residual 1 + x^2 has no root: the
+    frozen iteration wanders with |r| >= 1 and no verification ever runs. Without the release
+    (release_after = 0) that is the 'cycling' failure after max_iterations; with it, six
+    iterations without a new lowest residual unfreeze the cell and Newton converges from there
+    to the root -1 (measured: frozen in iterations 2-19, released in 20, converged in 25)."""
+    opts = dict(max_iterations=40, line_search=False, freeze_after=2, residual_tol=1e-12, increment_tol=1e-12)
+    fun, freeze, state = _stall_problem()
+    with pytest.raises(NewtonError) as e:
+        newton(fun, np.array([0.1]), NewtonOptions(release_after=0, **opts), state=state, freeze=freeze)
+    assert e.value.reason == "cycling" and "even with them frozen" in str(e.value)
+    assert all(h.frozen == 1 for h in e.value.history[1:])
+    fun, freeze, state = _stall_problem()
+    res = newton(fun, np.array([0.1]), NewtonOptions(release_after=6, **opts), state=state, freeze=freeze)
+    assert res.converged and res.released and res.frozen == 0
+    assert abs(res.x[0] + 1.0) < 1e-12
+    frozen = [h.frozen for h in res.history]
+    first, last = frozen.index(1), len(frozen) - 1 - frozen[::-1].index(1)
+    assert all(frozen[first:last + 1]) and not any(frozen[last + 1:])
+    # the release came after six iterations without a new lowest residual (by the Armijo fraction)
+    norms = [h.residual_norm for h in res.history[first:last + 1]]
+    best = int(np.argmin(norms))
+    assert len(norms) - 1 - best == 5  # + the release iteration itself: 6 without decrease
+    with pytest.raises(ValueError, match="release_after"):
+        NewtonOptions(release_after=-1)
 
 
 def test_no_freezing_without_hook_or_when_disabled() -> None:
@@ -308,6 +354,10 @@ def test_initializer_step_keys_are_validated() -> None:
     opts = m.newton_options()
     assert opts.line_search is False and opts.freeze_after == 0
     assert build(_scene("")).newton_options().freeze_after == 3
+    assert build(_scene("")).newton_options().release_after == 6
+    assert build(_scene("[solver]\nrelease_after = 0")).newton_options().release_after == 0
+    with pytest.raises(SceneError, match="release_after"):
+        _scene("[solver]\nrelease_after = -1")
 
 
 # ============================================================================ line search

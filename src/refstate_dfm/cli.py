@@ -23,7 +23,6 @@ import shutil
 import sys
 import tempfile
 import time
-import tomllib
 from collections.abc import Callable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
@@ -31,7 +30,7 @@ from typing import Any
 import numpy as np
 
 from . import __version__
-from .data import DataError, synthetic_network
+from .data import DataError, synthetic_salt_cove_tables
 from .errors import InputError, NumericalError
 from .scene import Scene, load_scene, load_scene_text, parse_overrides, scene_from_dict
 
@@ -413,10 +412,7 @@ def demo_scene(overrides: dict[str, Any] | None = None, *, synthetic: bool = Fal
         except DataError as e:
             print(f"{PROG}: Salt Cove network unavailable ({e}); using an embedded synthetic "
                   f"network instead", file=sys.stderr)
-    raw = tomllib.loads(text)
-    fractures = {k: v for k, v in raw.get("fractures", {}).items() if k not in ("file", "segments")}
-    raw["fractures"] = {**fractures, "segments": synthetic_network().tolist()}
-    return scene_from_dict(raw, overrides=merged), "synthetic"
+    return scene_from_dict(synthetic_salt_cove_tables(), overrides=merged), "synthetic"
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:

@@ -177,3 +177,17 @@ def synthetic_network(seed: int = 68, n: int = 5) -> np.ndarray:
     x0, y0, x1, y1 = SYNTHETIC_REGION
     ends = np.hstack([centres - half, centres + half])
     return np.clip(ends, [x0, y0, x0, y0], [x1, y1, x1, y1])
+
+
+def synthetic_salt_cove_tables() -> dict:
+    """The packaged Salt Cove scene (``scenes/salt_cove.toml``) as TOML tables, with the
+    embedded :func:`synthetic_network` in place of the outcrop's network file: the demo's rock,
+    fluid, loads, boundaries and initializer on a network that needs no data."""
+    import importlib.resources
+    import tomllib
+
+    text = importlib.resources.files("refstate_dfm").joinpath("scenes/salt_cove.toml").read_text(encoding="utf-8")
+    raw = tomllib.loads(text)
+    fractures = {k: v for k, v in raw.get("fractures", {}).items() if k not in ("file", "segments")}
+    raw["fractures"] = {**fractures, "segments": synthetic_network().tolist()}
+    return raw

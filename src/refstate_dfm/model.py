@@ -290,13 +290,14 @@ class Model:
         return fx.increment_scale(self)
 
     def newton_options(self) -> NewtonOptions:
-        """Newton options of ``[solver]`` (tolerances, iterations, line_search, freeze_after); the
+        """Newton options of ``[solver]`` (tolerances, iterations, line_search, freeze_after,
+        release_after); the
         residual tolerance has the round-off floor 1e3 eps |y|_inf of the equilibrated rows (the
         residual of a row with ~50 unit-bounded entries errs by ~50 eps |y|_inf, 20x margin)."""
         s = self.scene.solver
         return NewtonOptions(residual_tol=s.newton_tolerance, increment_tol=s.newton_tolerance,
                              max_iterations=s.max_newton_iterations, line_search=s.line_search,
-                             freeze_after=s.freeze_after, roundoff=1e3)
+                             freeze_after=s.freeze_after, release_after=s.release_after, roundoff=1e3)
 
     def newton_scaling(self, dx, dx_prev, ref: ReferenceState, dt: float,
                        params: Parameters | None = None) -> tuple[np.ndarray, np.ndarray]:

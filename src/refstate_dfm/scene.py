@@ -645,6 +645,8 @@ class Solver:
     tangential_form: str = _spec("return_map", _choice("return_map", "complementarity"))
     line_search: bool = _spec(True, _boolean)  # Armijo backtracking in Newton
     freeze_after: int = _spec(3, _integer(ge=0))  # state-cycling guard: freeze after k changes (0 off)
+    #: the guard's release: unfreeze every cell after this many iterations without decrease (0 never)
+    release_after: int = _spec(6, _integer(ge=0))
 
 
 @dataclass(frozen=True)

@@ -146,3 +146,10 @@ def test_false_convergence_small_step() -> None:
     """Issue 14: no ``converged = True`` with a non-equilibrium X0; the stop names the residual."""
     r = run("false_convergence_small_step")
     assert "matrix_mass" in r.message  # where the state is not at rest
+
+
+def test_open_dominated() -> None:
+    """Failed with 'cycling' before the guard's release (solver.release_after), measured with
+    pardiso: the frozen cells held Newton in an exact 4-cycle in the first step."""
+    r = run("open_dominated")
+    assert r.values["open_cells"] >= 0.2 * r.values["fracture_cells"]

@@ -33,7 +33,12 @@ Globalization and guards (issue 9, docs/contact_mechanics.md §7):
   (unfrozen) residual is evaluated at the solution: below the tolerance the frozen states are
   consistent and the solve has converged; otherwise every cell is unfrozen, freezing is
   disabled and Newton continues with the remaining iterations; if it still fails the reason is
-  ``'cycling'`` and the message names the cells and their state sequences.
+  ``'cycling'`` and the message names the cells and their state sequences. Frozen branches
+  can also hold Newton in a cycle or a stall that never converges (a branch without a root):
+  after ``release_after`` iterations in a row with cells frozen and no new lowest residual
+  (by the Armijo fraction), every cell is unfrozen and the guard switched off, as after a failed
+  verification (``NewtonResult.released``). Measured: the open-dominated Salt Cove demo scene
+  at 1 m / 30 m, which failed with ``'cycling'``, initializes (docs/contact_mechanics.md §8.2).
 
 Failure reasons (:class:`NewtonError.reason`):
 
@@ -74,6 +79,10 @@ class NewtonOptions:
     armijo: float = 1e-4
     linear_solver: str = "auto"  # backend name, see solvers.linear.DirectSolver
     freeze_after: int = 0  # state-cycling guard: freeze a cell after this many state changes (0: off)
+    #: the guard's release: with cells frozen, this many iterations in a row without a new lowest
+    #: residual unfreeze every cell and switch the guard off (the frozen branches hold Newton in a
+    #: cycle or a stall); 0: never released
+    release_after: int = 6
     #: round-off floor: the residual tolerance is max(residual_tol, roundoff eps |x|_inf); 0: off.
     #: For rows equilibrated to unit max entry, evaluating r(x) already errs by ~eps nnz_row |x|_inf
     roundoff: float = 0.0
@@ -84,6 +93,8 @@ class NewtonOptions:
     def __post_init__(self) -> None:
         if self.freeze_after < 0:
             raise ValueError(f"freeze_after must be >= 0, got {self.freeze_after}")
+        if self.release_after < 0:
+            raise ValueError(f"release_after must be >= 0, got {self.release_after}")
         if not 0 < self.min_step <= 1:
             raise ValueError(f"min_step must be in (0, 1], got {self.min_step}")
 
@@ -112,6 +123,7 @@ class NewtonResult:
     initial_residual_norm: float = 0.0
     frozen: int = 0  # cells frozen at convergence (their frozen states were verified)
     frozen_cells: np.ndarray = field(default_factory=lambda: np.zeros(0, dtype=int))
+    released: bool = False  # the guard released its frozen cells after a stall (``release_after``)
     #: the linear-solver work of this solve (analyses, numeric factorizations, reuses, solves)
     linear: SolverStats = field(default_factory=SolverStats)
 
@@ -214,7 +226,8 @@ def newton(
     seq: dict[int, list[int]] = {}  # state sequence of each cell that changed (for messages)
     frozen = None if s_prev is None else np.full(s_prev.size, -1, dtype=int)
     ever_frozen = np.zeros(0, dtype=int)
-    verify_failed = False
+    verify_failed = released = False
+    best, stalled = np.inf, 0  # lowest residual while cells are frozen, iterations since
     for it in range(1, options.max_iterations + 1):
         t1 = time.perf_counter()
         try:
@@ -269,7 +282,7 @@ def newton(
             if n_frozen == 0:
                 history.append(NewtonIteration(it, rnorm, inc, step, _counts(s), changed, t_asm, t_sol, 0))
                 result.x, result.converged, result.iterations = x, True, it
-                result.linear = solver.stats.since(stats0)
+                result.linear, result.released = solver.stats.since(stats0), released
                 return result
             # verification of the frozen states: the true residual at the solution
             t3 = time.perf_counter()
@@ -285,7 +298,7 @@ def newton(
                 log.info("Newton converged with %d frozen cells (frozen states verified)", cells.size)
                 result.x, result.converged, result.iterations = x, True, it
                 result.frozen, result.frozen_cells = int(cells.size), cells
-                result.linear = solver.stats.since(stats0)
+                result.linear, result.released = solver.stats.since(stats0), released
                 return result
             log.info("frozen states of cells %s are inconsistent (true residual %.3e): unfrozen",
                      cells[:20].tolist(), rnorm)
@@ -304,6 +317,19 @@ def newton(
                 t_asm += time.perf_counter() - t3
                 _check_finite(r, f"residual with frozen cells after iteration {it}", history, name)
                 rnorm = _rms(residual_scale * r)
+                best, stalled = rnorm, 0  # new branches: the stall count restarts
+            elif n_frozen:
+                best, stalled = (rnorm, 0) if rnorm < (1 - options.armijo) * best else (best, stalled + 1)
+                if options.release_after and stalled >= options.release_after:
+                    log.info("no decrease with %d frozen cells in %d iterations: released", n_frozen, stalled)
+                    frozen[:] = -1
+                    freeze(frozen.copy())
+                    t3 = time.perf_counter()
+                    r, jac = fun(x)
+                    t_asm += time.perf_counter() - t3
+                    _check_finite(r, f"unfrozen residual after iteration {it}", history, name)
+                    rnorm, n_frozen = _rms(residual_scale * r), 0
+                    released, guard = True, False
         history.append(NewtonIteration(it, rnorm, inc, step, _counts(s), changed, t_asm, t_sol, n_frozen))
     if freeze is not None and frozen is not None and np.any(frozen >= 0):
         freeze(np.full(frozen.size, -1, dtype=int))  # leave the hook free for the caller
@@ -311,6 +337,8 @@ def newton(
     if ever_frozen.size:
         what = ("the frozen states were inconsistent (true residual above tolerance) and the "
                 "unfrozen iteration did not converge" if verify_failed else
+                f"Newton stalled with them frozen ({options.release_after} iterations without "
+                "decrease), they were released and the unfrozen iteration did not converge" if released else
                 "Newton did not converge even with them frozen")
         raise NewtonError("cycling", f"Newton did not converge in {options.max_iterations} iterations: "
                           f"fracture cells cycling between contact states (frozen after "

@@ -27,6 +27,7 @@ from typing import Any
 
 import numpy as np
 
+from ..data import synthetic_salt_cove_tables
 from ..equations.contact_conditions import DEFAULT_TOL, REACTION_TOL, ContactCheck, check_contact_conditions
 
 #: The solver features a case may rely on (what holds it), with one line each for the report.
@@ -34,7 +35,8 @@ FEATURES: dict[str, str] = {
     "line_search": "Armijo backtracking in Newton (solver.line_search)",
     "step_cutting": "pseudo-time-step cutting/growth in the initializer (initialization.max_step_cuts, step_growth)",
     "load_ramp": "load ramping of a failed step (Parameters.load_factor)",
-    "cycling_guard": "state-cycling guard: freeze flipping cells, verify (solver.freeze_after)",
+    "cycling_guard": "state-cycling guard: freeze flipping cells, verify, release after a stall "
+                     "(solver.freeze_after, solver.release_after)",
     "return_map": "the return-map tangential form (solver.tangential_form)",
     "scaling": "nondimensional unknowns, row equilibration (model.newton_scaling), Newton's round-off floor",
     "rigid_modes": "rigid-mode Lagrange multipliers for traction boundaries",
@@ -321,6 +323,19 @@ def _check_all_arms_slip(model, init):
          "arm_cells": [int(a.size) for a in arms.values()]}
 
 
+def _check_open_dominated(model, init) -> tuple[bool, str, dict[str, Any]]:
+    """The regime is what the case claims: at least a fifth of the fracture cells open at X0."""
+    states = model.contact_states(np.zeros(model.unknowns.total), np.zeros(model.unknowns.total),
+                                  init.reference, model.params)
+    n_open = int(np.count_nonzero(states == 0))
+    ok = n_open >= 0.2 * states.size
+    return ok, "" if ok else f"only {n_open} of {states.size} fracture cells open", {
+        "open_cells": n_open, "fracture_cells": int(states.size)}
+
+
+#: the demo scene's tables with the synthetic network (refstate_dfm.data)
+_SYNTHETIC_SALT_COVE = synthetic_salt_cove_tables()
+
 # ============================================================================ the registry
 _FIVE = math.radians(5.0)
 _SCHEDULE = [0.6, 0.0, 1.0, 0.05, 0.6]
@@ -531,6 +546,20 @@ _CASES: list[HardCase] = [
                      "fracture": {"friction": 0.1}, "loads": {"stress": [-1.0e6, -3.0e6, 0.0]}}),
         "return_map",
         check=_check_all_arms_slip,
+    ),
+    HardCase(
+        "open_dominated",
+        "the Salt Cove demo scene (1 km block at 3-4 km depth) with the embedded synthetic network at "
+        "2 m / 60 m and the pore pressure hydrostatic from the surface (loads.hydrostatic_datum = 0)",
+        "the pore pressure exceeds the horizontal stress: about a quarter of the fracture cells open "
+        "and the open/closed boundary moves through the first step's iterations. The guard freezes "
+        "cells in states that hold Newton in an exact 4-cycle (one cell flipping open/slip, residual "
+        "5.4e-3); only the release after the stall lets it converge (33 Newton iterations with "
+        "pardiso, released in the 28th; SuperLU's path converges in 6 with 3 frozen cells verified)",
+        merge(_SYNTHETIC_SALT_COVE, {"mesh": {"h_fracture": 2.0, "h_far": 60.0},
+                                     "loads": {"hydrostatic_datum": 0.0}}),
+        "cycling_guard",
+        check=_check_open_dominated,
     ),
 ]
 

@@ -30,6 +30,7 @@ BEGIN, END = "<!-- robustness:begin -->", "<!-- robustness:end -->"
 ABLATIONS: tuple[tuple[str, dict[str, Any]], ...] = (
     ("no line search", {"solver.line_search": False}),
     ("no cycling guard", {"solver.freeze_after": 0}),
+    ("guard never released", {"solver.release_after": 0}),
     ("no step cuts", {"initialization.max_step_cuts": 0}),
     ("complementarity form", {"solver.tangential_form": "complementarity"}),
 )
