@@ -291,9 +291,9 @@ class Model:
 
     def newton_options(self) -> NewtonOptions:
         """Newton options of ``[solver]`` (tolerances, iterations, line_search, freeze_after,
-        release_after); the
-        residual tolerance has the round-off floor 1e3 eps |y|_inf of the equilibrated rows (the
-        residual of a row with ~50 unit-bounded entries errs by ~50 eps |y|_inf, 20x margin)."""
+        release_after); the residual tolerance has the round-off floor 1e3 eps |y|_inf of the
+        equilibrated rows (the residual of a row with ~50 unit-bounded entries errs by ~50 eps
+        |y|_inf, 20x margin)."""
         s = self.scene.solver
         return NewtonOptions(residual_tol=s.newton_tolerance, increment_tol=s.newton_tolerance,
                              max_iterations=s.max_newton_iterations, line_search=s.line_search,

@@ -552,9 +552,9 @@ _CASES: list[HardCase] = [
         "the Salt Cove demo scene (1 km block at 3-4 km depth) with the embedded synthetic network at "
         "2 m / 60 m and the pore pressure hydrostatic from the surface (loads.hydrostatic_datum = 0)",
         "the pore pressure exceeds the horizontal stress: about a quarter of the fracture cells open "
-        "and the open/closed boundary moves through the first step's iterations. The guard freezes "
-        "cells in states that hold Newton in an exact 4-cycle (one cell flipping open/slip, residual "
-        "5.4e-3); only the release after the stall lets it converge (33 Newton iterations with "
+        "and the open/closed boundary moves through the first step's iterations. The guard freezes 10 "
+        "cells in branches without a root: Newton repeats an exact 10-iteration cycle (residual "
+        "0.11-0.20); only the release after the stall lets it converge (33 Newton iterations with "
         "pardiso, released in the 28th; SuperLU's path converges in 6 with 3 frozen cells verified)",
         merge(_SYNTHETIC_SALT_COVE, {"mesh": {"h_fracture": 2.0, "h_far": 60.0},
                                      "loads": {"hydrostatic_datum": 0.0}}),
