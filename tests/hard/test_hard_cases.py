@@ -150,6 +150,6 @@ def test_false_convergence_small_step() -> None:
 
 def test_open_dominated() -> None:
     """Failed with 'cycling' before the guard's release (solver.release_after), measured with
-    pardiso: the frozen cells held Newton in an exact 4-cycle in the first step."""
+    pardiso: the frozen cells held Newton in an exact 10-iteration cycle in the first step."""
     r = run("open_dominated")
     assert r.values["open_cells"] >= 0.2 * r.values["fracture_cells"]
