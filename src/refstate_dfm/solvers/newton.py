@@ -228,6 +228,15 @@ def newton(
     ever_frozen = np.zeros(0, dtype=int)
     verify_failed = released = False
     best, stalled = np.inf, 0  # lowest residual while cells are frozen, iterations since
+
+    def rebranch(y: np.ndarray, branches: np.ndarray, what: str):
+        """The residual, Jacobian and scaled norm at ``y`` with the frozen ``branches``, and its seconds."""
+        t = time.perf_counter()
+        freeze(branches.copy())
+        r_b, jac_b = fun(y)
+        _check_finite(r_b, what, history, name)
+        return r_b, jac_b, _rms(residual_scale * r_b), time.perf_counter() - t
+
     for it in range(1, options.max_iterations + 1):
         t1 = time.perf_counter()
         try:
@@ -285,14 +294,10 @@ def newton(
                 result.linear, result.released = solver.stats.since(stats0), released
                 return result
             # verification of the frozen states: the true residual at the solution
-            t3 = time.perf_counter()
             cells = np.flatnonzero(frozen >= 0)
             frozen[:] = -1
-            freeze(frozen.copy())
-            r, jac = fun(x)
-            t_asm += time.perf_counter() - t3
-            _check_finite(r, f"unfrozen residual after iteration {it}", history, name)
-            rnorm = _rms(residual_scale * r)
+            r, jac, rnorm, dt = rebranch(x, frozen, f"unfrozen residual after iteration {it}")
+            t_asm += dt
             history.append(NewtonIteration(it, rnorm, inc, step, _counts(s), changed, t_asm, t_sol, 0))
             if rnorm <= tol:
                 log.info("Newton converged with %d frozen cells (frozen states verified)", cells.size)
@@ -311,25 +316,17 @@ def newton(
                 frozen[new] = s[new]
                 ever_frozen = np.union1d(ever_frozen, new)
                 n_frozen = int(np.count_nonzero(frozen >= 0))
-                freeze(frozen.copy())
-                t3 = time.perf_counter()
-                r, jac = fun(x)
-                t_asm += time.perf_counter() - t3
-                _check_finite(r, f"residual with frozen cells after iteration {it}", history, name)
-                rnorm = _rms(residual_scale * r)
+                r, jac, rnorm, dt = rebranch(x, frozen, f"residual with frozen cells after iteration {it}")
+                t_asm += dt
                 best, stalled = rnorm, 0  # new branches: the stall count restarts
             elif n_frozen:
                 best, stalled = (rnorm, 0) if rnorm < (1 - options.armijo) * best else (best, stalled + 1)
                 if options.release_after and stalled >= options.release_after:
                     log.info("no decrease with %d frozen cells in %d iterations: released", n_frozen, stalled)
                     frozen[:] = -1
-                    freeze(frozen.copy())
-                    t3 = time.perf_counter()
-                    r, jac = fun(x)
-                    t_asm += time.perf_counter() - t3
-                    _check_finite(r, f"unfrozen residual after iteration {it}", history, name)
-                    rnorm, n_frozen = _rms(residual_scale * r), 0
-                    released, guard = True, False
+                    r, jac, rnorm, dt = rebranch(x, frozen, f"unfrozen residual after iteration {it}")
+                    t_asm += dt
+                    n_frozen, released, guard = 0, True, False
         history.append(NewtonIteration(it, rnorm, inc, step, _counts(s), changed, t_asm, t_sol, n_frozen))
     if freeze is not None and frozen is not None and np.any(frozen >= 0):
         freeze(np.full(frozen.size, -1, dtype=int))  # leave the hook free for the caller
