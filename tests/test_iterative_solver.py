@@ -150,8 +150,8 @@ def _first_salt_cove_system(**over):
     return model, seen[0]
 
 
-#: GMRES iterations to 1e-8 on the first Newton system of Salt Cove at 6 m / 120 m: measured 26
-#: (stick and slip cells; docs/iterative_solvers.md), 26-37 up to 2 m / 60 m; the preconditioner
+#: GMRES iterations to 1e-8 on the first Newton system of Salt Cove at 6 m / 120 m: measured 23
+#: (stick and slip cells; 26 before the wall modes; docs/iterative_solvers.md); the preconditioner
 #: before the contact transformation did not converge in 400. The bound leaves room for
 #: platform differences in the AMG aggregation, not for a return of that failure.
 SALT_COVE_ITERATIONS = 40
@@ -272,7 +272,7 @@ def test_gmres_right_matches_a_direct_solve():
 
 def test_scene_keys_and_factory():
     scene = load_scene(SCENES / "single_fracture.toml")
-    assert scene.solver.gmres_restart == 40 and scene.solver.gmres_tolerance == 1e-10
+    assert scene.solver.gmres_restart == 40 and scene.solver.gmres_tolerance == 1e-12
     with pytest.raises(SceneError):
         scene.replace(**{"solver.linear_solver": "cg"})
     with pytest.raises(SceneError):
@@ -314,14 +314,14 @@ def test_hard_cases_with_the_iterative_solver(name):
 def test_salt_cove_same_x0_and_newton_iterations_as_direct():
     """Salt Cove (6 m / 120 m, friction 0.6: stick and slip cells) initialized with the iterative
     and the direct solver: the same Newton iterations, X0 to the linear tolerance, no fallback,
-    GMRES within the bound at every step. gmres_tolerance 1e-10: at the scene default 1e-8 the
-    first step took 5 Newton iterations instead of 4 (measured; docs/iterative_solvers.md)."""
+    GMRES within the bound at every step, at the scene default gmres_tolerance 1e-12 (at 1e-8
+    the first step took 5 Newton iterations instead of 4 with the preconditioner of 2026-12-17;
+    at 1e-10 with the wall modes 7 instead of 5 at 2 m / 60 m: docs/iterative_solvers.md)."""
     from refstate_dfm.cli import demo_scene
 
     runs = {}
     for solver in ("direct", "iterative"):
-        scene, _ = demo_scene({"mesh.h_fracture": 6, "mesh.h_far": 120, "solver.linear_solver": solver,
-                               "solver.gmres_tolerance": 1e-10})
+        scene, _ = demo_scene({"mesh.h_fracture": 6, "mesh.h_far": 120, "solver.linear_solver": solver})
         model = rd.build(scene)
         runs[solver] = (model, model.initialize())
     (md, direct), (mi, it) = runs["direct"], runs["iterative"]
@@ -351,3 +351,114 @@ def test_hard_case_registry_with_the_iterative_solver():
         if not r.as_expected:
             bad.append(name)
     assert not bad, bad
+
+
+def test_wall_translation_modes_formula():
+    """Cells touched by a wall's rows move by -+jump/2 (side 1, side 2), the mode extends by
+    ``hops`` graph steps with the value its valued neighbours agree on, and a cell reached by
+    disagreeing walls (a tip, an intersection) keeps 0 and stops the extension."""
+    from refstate_dfm.solvers.iterative import wall_translation_modes
+
+    # two fracture cells; cells 0..7 on a chain 6-0-1-2-3-7 (4 and 5 off it)
+    s1 = sps.csr_matrix(np.array([[1, 0, 0, 0, 1, 0, 0, 0], [0, 0, 0, 0, 0, 1, 0, 0]], dtype=float))
+    s2 = sps.csr_matrix(np.array([[0, 1, 0, 0, 0, 0, 0, 0], [0, 0, 0, 0, 0, 1, 0, 0]], dtype=float))
+    chain = [(6, 0), (0, 1), (1, 2), (2, 3), (3, 7)]
+    g = sps.lil_matrix((8, 8))
+    for i, j in chain:
+        g[i, j] = g[j, i] = 1.0
+    g = sps.csr_matrix(g + sps.identity(8))
+    jump = np.array([[2.0, 0.0], [0.0, 4.0]])
+    val = wall_translation_modes(s1, s2, g, jump, hops=1)
+    assert np.allclose(val[0], [-1.0, 0.0]) and np.allclose(val[4], [-1.0, 0.0])  # side 1 of cell 0
+    assert np.allclose(val[1], [1.0, 0.0])  # side 2
+    assert np.allclose(val[5], 0.0)  # both sides of fracture cell 1: a tip, 0
+    assert np.allclose(val[6], [-1.0, 0.0]) and np.allclose(val[2], [1.0, 0.0])  # one step out
+    assert np.allclose(val[3], 0.0) and np.allclose(val[7], 0.0)  # beyond hops
+    assert np.allclose(wall_translation_modes(s1, s2, g, jump, hops=2)[3], [1.0, 0.0])
+    # a fracture cell that takes no part (zero jump) contributes nothing
+    none = wall_translation_modes(s1, s2, g, np.zeros((2, 2)), hops=3)
+    assert np.allclose(none, 0.0)
+    # walls that disagree on a cell: 0 there, and the extension does not pass through it
+    # (cell 1: side 2 of fracture cell 0, side 1 of fracture cell 1, the same jump)
+    s1b = sps.csr_matrix(np.array([[1, 0, 0, 0, 0, 0, 0, 0], [0, 1, 0, 0, 0, 0, 0, 0]], dtype=float))
+    s2b = sps.csr_matrix(np.array([[0, 1, 0, 0, 0, 0, 0, 0], [0, 0, 0, 0, 1, 0, 0, 0]], dtype=float))
+    v = wall_translation_modes(s1b, s2b, g, np.array([[2.0, 0.0], [2.0, 0.0]]), hops=3)
+    assert np.allclose(v[1], 0.0) and np.allclose(v[2:4], 0.0)  # 2, 3 are reached only through 1
+    assert np.allclose(v[0], [-1.0, 0.0]) and np.allclose(v[6], [-1.0, 0.0]) and np.allclose(v[4], [1.0, 0.0])
+    # contributions within 60 degrees are averaged
+    s1c = sps.csr_matrix(np.array([[1, 0, 0, 0, 0, 0, 0, 0], [1, 0, 0, 0, 0, 0, 0, 0]], dtype=float))
+    s2c = sps.csr_matrix(np.array([[0, 1, 0, 0, 0, 0, 0, 0], [0, 1, 0, 0, 0, 0, 0, 0]], dtype=float))
+    t = np.deg2rad(40.0)
+    v = wall_translation_modes(s1c, s2c, g, np.array([[2.0, 0.0], [2 * np.cos(t), 2 * np.sin(t)]]), hops=0)
+    assert np.allclose(v[1], [(1 + np.cos(t)) / 2, np.sin(t) / 2])
+
+
+@pytest.mark.parametrize("state", ["open", "slip", "stick"])
+def test_wall_modes_in_the_near_null_space(state):
+    """The mechanics hierarchy's near-null space: the three rigid-body modes, plus the tangential
+    wall translation for slip cells and the tangential and normal ones for open cells. The walls'
+    values match the cells': with them flipped or zeroed the mode costs more energy (|S c| / |c|
+    on the test basin: 0.22 against 0.33-0.57 zeroed, 0.47-1.04 flipped)."""
+    from refstate_dfm.solvers.iterative import AmgOptions, BlockPreconditioner
+
+    model, (a, _) = _jacobian()
+    m = _with_state(model, a, state)
+    pc = BlockPreconditioner(block_layout(model), m)
+    st = pc.mechanics
+    b = st.amg.ml.levels[0].B
+    assert b.shape[1] == {"open": 5, "slip": 4, "stick": 3}[state]
+    without = BlockPreconditioner(block_layout(model), m, amg_options=AmgOptions(wall_modes=False))
+    assert without.mechanics.amg.ml.levels[0].B.shape[1] == 3
+    s, nu = st.amg.built_for, pc.u_rows.size
+
+    def energy(v):
+        return np.linalg.norm(s @ v) / np.linalg.norm(v)
+
+    for k in range(3, b.shape[1]):
+        c = b[:, k]
+        assert np.abs(c[:nu]).max() > 0 and np.abs(c[nu:]).max() > 0
+        zeroed, flipped = c.copy(), c.copy()
+        zeroed[nu:] = 0.0
+        flipped[nu:] *= -1.0
+        assert energy(c) <= 0.75 * energy(zeroed)
+        assert energy(c) <= 0.6 * energy(flipped)
+
+
+def test_amg_scene_keys():
+    from refstate_dfm.solvers.iterative import AmgOptions
+
+    scene = load_scene(SCENES / "single_fracture.toml")
+    s = scene.solver
+    assert (s.amg_strength, s.amg_cycle, s.amg_wall_modes) == (0.08, "W", True)
+    for key, bad in (("solver.amg_cycle", "F"), ("solver.amg_strength", 1.0), ("solver.amg_strength", -0.1),
+                     ("solver.amg_wall_modes", "yes")):
+        with pytest.raises(SceneError, match=key.split(".")[1]):
+            scene.replace(**{key: bad})
+    model = rd.build(scene.replace(**{"solver.amg_cycle": "V", "solver.amg_strength": 0.0,
+                                      "solver.amg_wall_modes": False}))
+    it = make_linear_solver("iterative", model)
+    assert it.amg_options == AmgOptions(strength=0.0, cycle="V", wall_modes=False)
+    with pytest.raises(ValueError, match="amg_cycle"):
+        AmgOptions(cycle="F")
+
+
+def test_krylov_count_does_not_grow_with_h_fracture():
+    """The first Newton system of Salt Cove at h_fracture 6 m and 0.75 m (h_far 120 m; 2,524 and
+    24,324 cells, 410 and 2,077 fracture cells), GMRES to 1e-8: measured 23 and 29 iterations
+    with the wall-translation modes, 23 and 59 with the preconditioner before them (V-cycle,
+    theta 0) and 22 and 47 without the modes alone (docs/iterative_solvers.md). The bounds: the
+    growth at most 1.4x (measured 1.26x) and the modes' gain at 0.75 m at least 1.3x (1.62x)."""
+    from refstate_dfm.solvers.iterative import AmgOptions
+
+    counts = {}
+    for hf in (6.0, 0.75):
+        model, (a, r) = _first_salt_cove_system(**{"mesh.h_fracture": hf})
+        for name, opt in (("modes", AmgOptions()), ("none", AmgOptions(wall_modes=False))):
+            if hf == 6.0 and name == "none":
+                continue
+            solver = IterativeSolver(block_layout(model), fallback=False, amg_options=opt)
+            x = solver.factorize(a)(r)
+            assert np.linalg.norm(a @ x - r) <= 1e-8 * np.linalg.norm(r) * 1.0001
+            counts[hf, name] = solver.krylov.iterations[-1]
+    assert counts[0.75, "modes"] <= 1.4 * counts[6.0, "modes"], counts
+    assert counts[0.75, "none"] >= 1.3 * counts[0.75, "modes"], counts

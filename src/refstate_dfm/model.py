@@ -677,7 +677,8 @@ class Model:
             new.flow_bc = scene_flow_bc(scene, self.mdg)
             nodes = self.operators["flow"].fracture.dirichlet_nodes
             new.fracture_bc = fracture_boundary_pressure(scene, self.mdg, nodes) if nodes.size else np.zeros(0)
-        gmres = ("linear_solver", "gmres_restart", "gmres_tolerance", "gmres_max_iterations", "newton_tolerance")
+        gmres = ("linear_solver", "gmres_restart", "gmres_tolerance", "gmres_max_iterations", "newton_tolerance",
+                 "amg_strength", "amg_cycle", "amg_wall_modes")
         if any(getattr(scene.solver, k) != getattr(self.scene.solver, k) for k in gmres) and (
                 scene.solver.linear_solver != self.scene.solver.linear_solver
                 or not isinstance(self.solver, DirectSolver)):

@@ -635,10 +635,17 @@ class Solver:
     linear_solver: str = _spec("auto", _choice("auto", "direct", "pardiso", "iterative", "petsc"))
     gmres_restart: int = _spec(40, _integer(ge=1))  # GMRES restart length (iterative)
     #: relative GMRES tolerance |b - A x| <= tol |b|: the inexact-Newton forcing term (iterative);
-    #: 1e-10: at 1e-8 the semi-smooth Newton of Salt Cove took other active-set paths (4 -> 5 and
-    #: 5 -> 8 iterations at 6 m / 120 m and 2 m / 60 m, docs/iterative_solvers.md)
-    gmres_tolerance: float = _spec(1e-10, _number(gt=0), "-")
+    #: 1e-12: with the wall modes in the AMG (amg_wall_modes) Salt Cove's semi-smooth Newton took
+    #: other active-set paths at 1e-10 (5 -> 7 and 5 -> 11 iterations at 2 m / 60 m and 1 m /
+    #: 10.8 m) and at 1e-11 (5 -> 9 at 1 m / 10.8 m), pardiso's at 1e-12 at all four sizes
+    #: (docs/iterative_solvers.md)
+    gmres_tolerance: float = _spec(1e-12, _number(gt=0), "-")
     gmres_max_iterations: int = _spec(400, _integer(ge=1))  # then the direct fallback or an error
+    #: the mechanics AMG (iterative): strength threshold theta, cycle, and the wall-translation
+    #: modes of the slip and open cells in its near-null space (docs/iterative_solvers.md)
+    amg_strength: float = _spec(0.08, _number(ge=0, lt=1), "-")
+    amg_cycle: str = _spec("W", _choice("V", "W"))
+    amg_wall_modes: bool = _spec(True, _boolean)
     characteristic_traction: float = _spec(1.0e6, _number(gt=0), "Pa")
     contact_constant_scale: float = _spec(1.0, _number(gt=0), "-")
     discretization: str = _spec("mpfa", _choice("mpfa", "tpfa"))

@@ -46,6 +46,7 @@ def make_linear_solver(name: str, model: Any) -> Any:
         except ImportError as e:  # the module's own imports (petsc4py is imported lazily)
             raise LinearSolverError(f"solver.linear_solver 'petsc': {e}") from e
         return PetscSolver(block_layout(model), rtol=float(s.gmres_tolerance), **keys)
-    from .iterative import IterativeSolver
+    from .iterative import AmgOptions, IterativeSolver
 
-    return IterativeSolver(block_layout(model), tolerance=float(s.gmres_tolerance), **keys)
+    amg = AmgOptions(strength=float(s.amg_strength), cycle=str(s.amg_cycle), wall_modes=bool(s.amg_wall_modes))
+    return IterativeSolver(block_layout(model), tolerance=float(s.gmres_tolerance), amg_options=amg, **keys)

@@ -27,12 +27,14 @@ from below (round-off).
   system the stick (and closed-normal) contact rows are constraints on the jump, eliminated
   exactly; open cells keep their walls' own variables (lambda from the contact rows, substituted
   into each wall's balance); slip cells keep the free tangential jump with its friction row. The
-  remaining (u, average, free jump) block is elasticity-like: one V-cycle of pyamg smoothed
-  aggregation (2 x 2 nodes, rigid-body modes of the cells and walls as near-null space, zero on
-  the jumps; an overlapping Schwarz sweep on the fracture nodes and their neighbours, forward
-  before and backward after the coarse correction, block Gauss-Seidel elsewhere). The rigid-mode
-  multipliers (traction boundaries all round) by an augmented Lagrangian, ``S + gamma C^T C`` and
-  the 3 x 3 Schur complement. The stage is ``T K~^-1 Q``, exact but for the V-cycle.
+  remaining (u, average, free jump) block is elasticity-like: one W-cycle of pyamg smoothed
+  aggregation (:class:`AmgOptions`: 2 x 2 nodes, strength threshold 0.08; near-null space: the
+  rigid-body modes of the cells and walls, zero on the jumps, and the wall translations of the
+  slip and open cells, :func:`wall_translation_modes`; an overlapping Schwarz sweep on the
+  fracture nodes and their neighbours, forward before and backward after the coarse correction,
+  block Gauss-Seidel elsewhere). The rigid-mode multipliers (traction boundaries all round) by
+  an augmented Lagrangian, ``S + gamma C^T C`` and the 3 x 3 Schur complement. The stage is
+  ``T K~^-1 Q``, exact but for the cycle.
 * *flow-like blocks* (every other effect: ``flow`` (p, p_f, v_m), ``thermal`` (T, T_f, w_m)):
   the interface unknowns (v_m, w_m) condensed with their diagonal, a fixed-stress-like diagonal
   ``- diag(A_fm diag(A_mm)^-1 A_mf)`` added (the coupling to the mechanics unknowns), then one
@@ -198,6 +200,29 @@ def _upper_solve(h: np.ndarray, g: np.ndarray) -> np.ndarray:
 MECHANICS_BLOCKS = ("mechanics", "contact")
 
 
+@dataclass(frozen=True)
+class AmgOptions:
+    """Options of the mechanics stage's smoothed aggregation (scene keys ``solver.amg_strength``,
+    ``solver.amg_cycle``, ``solver.amg_wall_modes``; measured in docs/iterative_solvers.md,
+    "Krylov iterations with the mesh").
+
+    ``strength``: the threshold theta of pyamg's symmetric strength of connection (0 keeps every
+    coupling strong, so the aggregates also follow the weak entries of MPSA's extended stencil);
+    ``cycle``: ``"V"`` or ``"W"``; ``wall_modes``: add the relative translations of the two walls
+    of every fracture cell whose jump is free (slip: tangential; open: tangential and normal) to
+    the near-null space (:func:`wall_translation_modes`)."""
+
+    strength: float = 0.08
+    cycle: str = "W"
+    wall_modes: bool = True
+
+    def __post_init__(self) -> None:
+        if not (0.0 <= self.strength < 1.0):
+            raise ValueError(f"solver.amg_strength: {self.strength} is not in [0, 1)")
+        if self.cycle not in ("V", "W"):
+            raise ValueError(f"solver.amg_cycle: {self.cycle!r} is not 'V' or 'W'")
+
+
 class _Amg:
     """An AMG hierarchy for matrix ``m`` (kept with the values it was built for). ``patches``
     (smoothed aggregation on 2 x 2 nodes): the nodes whose smoothing on the finest level is an
@@ -207,11 +232,14 @@ class _Amg:
     as one per level)."""
 
     def __init__(self, m: sps.csr_matrix, kind: str, nullspace: np.ndarray | None = None,
-                 patches: np.ndarray | None = None) -> None:
+                 patches: np.ndarray | None = None, options: AmgOptions | None = None) -> None:
         import pyamg
 
         self.built_for = m
+        opt = options or AmgOptions()
+        cycle = "V"
         if kind == "sa":
+            cycle = opt.cycle
             mb = _canonical_bsr(m) if m.shape[0] % 2 == 0 else m
             pre: object = ("block_gauss_seidel", {"sweep": "symmetric"})
             post: object = pre
@@ -225,12 +253,13 @@ class _Amg:
                 post = [("schwarz", {**keys, "sweep": "backward"}), post]
             self.ml = pyamg.smoothed_aggregation_solver(
                 mb, B=nullspace, symmetry="nonsymmetric", improve_candidates=None, max_coarse=500,
+                strength=("symmetric", {"theta": opt.strength}),
                 coarse_solver="splu", smooth=("jacobi", {"omega": 4.0 / 3.0, "weighting": "local"}),
                 presmoother=pre, postsmoother=post)
         else:
             self.ml = pyamg.ruge_stuben_solver(m, strength=("classical", {"theta": 0.25}), max_coarse=500,
                                                coarse_solver="splu")
-        self._pc = self.ml.aspreconditioner(cycle="V")
+        self._pc = self.ml.aspreconditioner(cycle=cycle)
 
     def changed(self, m: sps.csr_matrix) -> float:
         """Relative Frobenius change of ``m`` from the matrix the hierarchy was built for; infinite
@@ -332,6 +361,64 @@ def _block_diagonal(blocks: np.ndarray, rows: np.ndarray, cols: np.ndarray, n: i
                            (np.concatenate([r, rest]), np.concatenate([c, rest]))), shape=(n, n))
 
 
+#: graph steps over the cells by which a wall-translation mode extends from the walls (measured on
+#: the first Newton systems of Salt Cove and the synthetic network, docs/iterative_solvers.md: at
+#: Salt Cove 0.25/10.8 0 steps 71 GMRES iterations, 3: 46, 4: 40, 6: 54, 16-200: 62-70; 1-8 steps
+#: within 15 % of each other at the other sizes)
+WALL_MODE_HOPS = 4
+#: the cells a mode reaches from several walls take their mean if the walls agree within this
+#: relative variance (sin^2 of half the angle between two contributions: 60 degrees), else 0
+WALL_MODE_SPREAD = 0.25
+
+
+def wall_translation_modes(side1: sps.csr_matrix, side2: sps.csr_matrix, graph: sps.csr_matrix,
+                           jump: np.ndarray, hops: int = WALL_MODE_HOPS) -> np.ndarray:
+    """The cells' part of a near-null mode of the contact mechanics: the two walls of each fracture
+    cell translated against each other by ``jump`` ((nf, 2), global frame; rows of zeros for the
+    fracture cells that take no part). ``side1``, ``side2`` ((nf, ncell) patterns): the cells each
+    wall's rows touch; those move by ``-jump / 2`` and ``+jump / 2``. The mode then extends by
+    ``hops`` steps over ``graph`` (the cells' adjacency): a cell takes the mean of its valued
+    neighbours where they agree (``WALL_MODE_SPREAD``); where contributions disagree (tips,
+    intersections, between two fractures) the cell keeps 0 and stops the extension. Returns
+    (ncell, 2).
+
+    A slipping or open fracture cell has no stiffness against the relative motion of its walls, so
+    the elasticity-like block has low-energy modes that are discontinuous across the fracture,
+    which the rigid-body modes of an aggregate straddling the fracture cannot represent (measured:
+    the GMRES count grew 1.5x per halving of h_fracture with them, about 1.1x with these added).
+    """
+    on = np.any(jump != 0.0, axis=1).astype(float)
+    half = 0.5 * jump
+    both = (side1 + side2).T.tocsr()
+    n = both @ on
+    v = side2.T @ half - side1.T @ half
+    q = both @ (on * np.einsum("ij,ij->i", half, half))
+    val = np.zeros((side1.shape[1], 2))
+    have = np.zeros(side1.shape[1], dtype=bool)
+    bad = np.zeros_like(have)
+
+    def settle(cand: np.ndarray) -> None:
+        mean = v[cand] / n[cand, None]
+        spread = q[cand] / n[cand] - np.einsum("ij,ij->i", mean, mean)
+        ok = spread <= WALL_MODE_SPREAD * q[cand] / n[cand]
+        idx = np.flatnonzero(cand)
+        val[idx[ok]] = mean[ok]
+        have[idx[ok]] = True
+        bad[idx[~ok]] = True
+
+    settle(n > 0)
+    for _ in range(hops):
+        cand = ~have & ~bad & (graph @ have.astype(float) > 0)
+        if not np.any(cand):
+            break
+        src = np.where(have[:, None], val, 0.0)
+        n = graph @ have.astype(float)
+        v = graph @ src
+        q = graph @ np.einsum("ij,ij->i", src, src)
+        settle(cand)
+    return val
+
+
 class _ContactMechanics:
     """The mechanics stage of :class:`BlockPreconditioner`: u, u_m, lambda and the rigid-mode
     multipliers, on the rows (momentum, force_balance, contact_normal, contact_tangential,
@@ -355,8 +442,9 @@ class _ContactMechanics:
       ``-u_1 . C' / sigma_1`` for the free component.
 
     What remains, ``(u, w, y_free)`` with the momentum, wall-sum and traction rows (sign-flipped
-    to a positive diagonal, the interface rows to unit max), is elasticity-like: one V-cycle of
-    smoothed aggregation (rigid-body modes of u and w as near-null space, 0 on the jumps),
+    to a positive diagonal, the interface rows to unit max), is elasticity-like: one cycle of
+    smoothed aggregation (rigid-body modes of u and w as near-null space, 0 on the jumps, and the
+    wall translations of the slip and open cells, :meth:`_wall_modes`),
     augmented by ``gamma C^T C`` for the rigid-mode multipliers. The constrained jumps are
     solved before it, lambda after it (``Delta`` rows): the stage is ``T K~^-1 Q`` with ``K~``
     exact but for the V-cycle (measured on Salt Cove in docs/iterative_solvers.md).
@@ -506,12 +594,49 @@ class _ContactMechanics:
         intf_rows = s_m[nu:nx]
         patches = np.unique(np.concatenate([np.arange(nu, nx), intf_rows.indices]) // 2) if nx > nu else None
         jumps = side2[self.states > 0] if nf else None  # the jump slots (zero rigid modes)
-        self.amg = pc._amg("mechanics", s_m, "sa", self._near_null(lay, jumps), old, tol, patches)
+        modes = self._near_null(lay, jumps)
+        if nf and pc.amg_options.wall_modes:
+            modes = np.hstack([modes, self._wall_modes(am, nu, side1, side2, rot, y)])
+        self.amg = pc._amg("mechanics", s_m, "sa", modes, old, tol, patches)
         if nr:
             # the multipliers' Schur complement through the augmented block (nr x nr):
             # x = q - Z m with q = S^-1 (f + gamma C^T g), Z = S^-1 B, (C Z) m = C q - g
             self.z_r = np.column_stack([self.amg(np.asarray(self.a_ur[:, i].todense()).ravel()) for i in range(nr)])
             self.k_r = np.asarray(self.a_ru @ self.z_r)
+
+    def _wall_modes(self, am: sps.csr_matrix, nu: int, side1: np.ndarray, side2: np.ndarray, rot: np.ndarray,
+                    y: np.ndarray) -> np.ndarray:
+        """The wall-translation modes (:func:`wall_translation_modes`) in the stage's columns
+        (u, w, y): tangential for the slip and open cells, normal for the open ones (stick cells
+        take no part); on the walls of a slip cell w = 0 and the free jump component of
+        ``Y^T j`` (the constrained one 0), of an open cell u_m = -+R^T j / 2. Columns scaled to
+        unit max; none if no cell takes part."""
+        nc = nu // 2
+        mc = am[:nu, :nu].tocoo()
+        graph = sps.csr_matrix((np.ones(mc.nnz), (mc.row // 2, mc.col // 2)), shape=(nc, nc))
+        sides = []
+        for sd in (side1, side2):
+            sc = am[sd.ravel()][:, :nu].tocoo()
+            pat = sps.csr_matrix((np.ones(sc.nnz), (sc.row // 2, sc.col // 2)), shape=(sd.shape[0], nc))
+            pat.data[:] = 1.0
+            sides.append(pat)
+        out = []
+        for k, take in ((0, self.states < 2), (1, self.states == 0)):  # (tangential, normal)
+            if not np.any(take):
+                continue
+            j_loc = np.zeros((side1.shape[0], 2))
+            j_loc[take, k] = 1.0
+            jump = np.einsum("ikj,ik->ij", rot, j_loc)  # R^T j
+            col = np.zeros(self.nx)
+            col[:nu] = wall_translation_modes(sides[0], sides[1], graph, jump).ravel()
+            op, sl = take & (self.states == 0), take & (self.states == 1)
+            col[side1[op]] = -0.5 * jump[op]
+            col[side2[op]] = 0.5 * jump[op]
+            yv = np.einsum("ikj,ik->ij", y[sl], j_loc[sl])  # Y^T j
+            yv[self.constrained[sl]] = 0.0
+            col[side2[sl]] = yv
+            out.append(col / max(np.abs(col).max(), 1e-300))
+        return np.column_stack(out) if out else np.zeros((self.nx, 0))
 
     def _near_null(self, lay: BlockLayout, jumps: np.ndarray | None) -> np.ndarray:
         """Rigid-body modes on (u, w, y): of the cell centres for u, of the wall-face centres for w
@@ -553,8 +678,10 @@ class BlockPreconditioner:
     hierarchy not reused is removed from it and freed before its replacement is built)."""
 
     def __init__(self, layout: BlockLayout, a: sps.csr_matrix, reuse: dict[str, _Amg] | None = None,
-                 amg_rebuild_tol: float = 0.1, stats: KrylovStats | None = None) -> None:
+                 amg_rebuild_tol: float = 0.1, stats: KrylovStats | None = None,
+                 amg_options: AmgOptions | None = None) -> None:
         self.layout, self.stats = layout, stats if stats is not None else KrylovStats()
+        self.amg_options = amg_options or AmgOptions()
         self.n = a.shape[0]
         self.amg: dict[str, _Amg] = {}
         old = reuse or {}
@@ -622,7 +749,7 @@ class BlockPreconditioner:
             del old[key], prev
             gc.collect()
         t0 = time.perf_counter()
-        out = _Amg(m, kind, nullspace, patches)
+        out = _Amg(m, kind, nullspace, patches, self.amg_options)
         self.stats.amg_builds += 1
         self.stats.seconds_amg += time.perf_counter() - t0
         return out
@@ -709,7 +836,7 @@ class IterativeSolver:
     def __init__(self, layout: BlockLayout, *, restart: int = 40, tolerance: float = 1e-8,
                  max_iterations: int = 400, atol: float = 0.0, fallback: bool = True,
                  fallback_max_size: int = FALLBACK_MAX_SIZE, direct: str = "auto",
-                 amg_rebuild_tol: float = 0.1) -> None:
+                 amg_rebuild_tol: float = 0.1, amg_options: AmgOptions | None = None) -> None:
         if restart < 1 or max_iterations < 1 or not tolerance > 0:
             raise ValueError("gmres_restart and gmres_max_iterations must be >= 1, gmres_tolerance > 0")
         self.layout = layout
@@ -717,6 +844,7 @@ class IterativeSolver:
         self.fallback, self.fallback_max_size = fallback, fallback_max_size
         self.requested, self.equilibrate = direct, True
         self.amg_rebuild_tol = amg_rebuild_tol
+        self.amg_options = amg_options or AmgOptions()
         self.stats = SolverStats()
         self.krylov = KrylovStats()
         self.lu_seconds: float | None = None
@@ -760,7 +888,7 @@ class IterativeSolver:
         t0 = time.perf_counter()
         amg0 = self.krylov.seconds_amg
         builds0 = self.krylov.amg_builds
-        pc = BlockPreconditioner(self.layout, a, reuse, self.amg_rebuild_tol, self.krylov)
+        pc = BlockPreconditioner(self.layout, a, reuse, self.amg_rebuild_tol, self.krylov, self.amg_options)
         del reuse
         dt = time.perf_counter() - t0
         self._pc = pc
