@@ -204,7 +204,7 @@ MECHANICS_BLOCKS = ("mechanics", "contact")
 class AmgOptions:
     """Options of the mechanics stage's smoothed aggregation (scene keys ``solver.amg_strength``,
     ``solver.amg_cycle``, ``solver.amg_wall_modes``; measured in docs/iterative_solvers.md,
-    "Krylov iterations with the mesh").
+    "Wall-translation modes").
 
     ``strength``: the threshold theta of pyamg's symmetric strength of connection (0 keeps every
     coupling strong, so the aggregates also follow the weak entries of MPSA's extended stencil);
@@ -447,7 +447,7 @@ class _ContactMechanics:
     wall translations of the slip and open cells, :meth:`_wall_modes`),
     augmented by ``gamma C^T C`` for the rigid-mode multipliers. The constrained jumps are
     solved before it, lambda after it (``Delta`` rows): the stage is ``T K~^-1 Q`` with ``K~``
-    exact but for the V-cycle (measured on Salt Cove in docs/iterative_solvers.md).
+    exact but for the cycle (measured on Salt Cove in docs/iterative_solvers.md).
     """
 
     def __init__(self, pc: BlockPreconditioner, a: sps.csr_matrix, old: dict, tol: float) -> None:
