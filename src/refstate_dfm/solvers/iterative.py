@@ -274,13 +274,19 @@ class _Amg:
         return self._pc.matvec(b)
 
 
+def _node_graph(m: sps.spmatrix) -> sps.csr_matrix:
+    """``m``'s sparsity on 2 x 2 nodes (rows and columns of dofs 2k, 2k + 1 to node k): entry (i, j)
+    counts the nonzeros of ``m`` in block (i, j)."""
+    mc = sps.coo_matrix(m)
+    return sps.csr_matrix((np.ones(mc.nnz), (mc.row // 2, mc.col // 2)), shape=(m.shape[0] // 2, m.shape[1] // 2))
+
+
 def _schwarz_patches(m: sps.csr_matrix, nodes: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """pyamg's Schwarz subdomains (``subdomain``, ``subdomain_ptr``) on the 2 x 2 nodes of ``m``:
     for each node in ``nodes`` the node and every node its two rows touch, for every other node
     the node alone (both dofs)."""
     nn = m.shape[0] // 2
-    mc = m.tocoo()
-    graph = sps.csr_matrix((np.ones(mc.nnz), (mc.row // 2, mc.col // 2)), shape=(nn, nn))
+    graph = _node_graph(m)
     on = np.zeros(nn, dtype=bool)
     on[nodes] = True
     pat = (sps.diags(on.astype(float)) @ graph + sps.diags((~on).astype(float))).tocsr()
@@ -611,13 +617,10 @@ class _ContactMechanics:
         take no part); on the walls of a slip cell w = 0 and the free jump component of
         ``Y^T j`` (the constrained one 0), of an open cell u_m = -+R^T j / 2. Columns scaled to
         unit max; none if no cell takes part."""
-        nc = nu // 2
-        mc = am[:nu, :nu].tocoo()
-        graph = sps.csr_matrix((np.ones(mc.nnz), (mc.row // 2, mc.col // 2)), shape=(nc, nc))
+        graph = _node_graph(am[:nu, :nu])
         sides = []
-        for sd in (side1, side2):
-            sc = am[sd.ravel()][:, :nu].tocoo()
-            pat = sps.csr_matrix((np.ones(sc.nnz), (sc.row // 2, sc.col // 2)), shape=(sd.shape[0], nc))
+        for sd in (side1, side2):  # (nf, ncell): the cells a wall's two rows touch
+            pat = _node_graph(am[sd.ravel()][:, :nu])
             pat.data[:] = 1.0
             sides.append(pat)
         out = []
