@@ -19,7 +19,7 @@ horizontal stress, the vertical fractures open), ``slip_ramped`` (friction 0.1 r
 schedule 0.6, 0.4, 0.25, 0.1 on a mesh with ``mesh.intersection_refinement = 0.3``), ``k1e6``
 (matrix permeability 1e6 times the fracture normal permeability, ``rock.permeability = 4.29e-12``).
 Writes ``results.json``, ``table.txt`` (markdown) and ``time_memory.png`` (time and memory vs cells,
-both solvers) to ``--out`` (the plot adds ``--out``'s ladder and finished ``scale*.json`` runs;
+both solvers) to ``--out`` (the plot adds ``--out``'s ladder and finished ``scale*.json`` runs, also one directory down;
 ``--plot`` only redraws it). ``--scale``: one initialization at ``--scale-size`` with the iterative
 solver, with progress on stderr (mesh, discretization, each Newton solve), the totals on stdout and
 in ``--out``/``scale.json`` (per Newton system: setup seconds, GMRES iterations and seconds, peak
@@ -112,16 +112,16 @@ def _plot(rows: list[dict], out: Path) -> None:
         ax[0].loglog(c, [(sum(r["gmres_s"]) + sum(r["setup_s"])) / len(r["gmres_s"]) for r in lad], "o:",
                      mfc="none", label="iterative, ladder (first Newton systems)")
         ax[1].loglog(c, [r["peak_mb"] for r in lad], "o:", mfc="none", label="iterative, ladder (first Newton systems)")
-    for f in sorted(out.glob("scale*.json")):
+    for f in sorted([*out.glob("scale*.json"), *out.glob("*/scale*.json")]):
         r = json.loads(f.read_text())
         if r.get("finished"):
-            lab = f"iterative, finished initialization ({r.get('network', 'salt_cove')})"
+            lab = f"iterative, finished init. ({r.get('network', 'salt_cove')}, {f.relative_to(out)})"
             ax[0].loglog([r["cells"]], [r["seconds_solve"] / max(sum(r["newton"]), 1)], "*", ms=12, label=lab)
             ax[1].loglog([r["cells"]], [r["peak_mb"]], "*", ms=12, label=lab)
     ax[0].set(xlabel="matrix cells", ylabel="linear-solve seconds per Newton step")
     ax[1].set(xlabel="matrix cells", ylabel="peak resident memory (MB)")
     for a in ax:
-        a.legend(fontsize=7)
+        a.legend(fontsize=6, loc="upper left")
         a.grid(True, which="both", alpha=0.3)
     fig.tight_layout()
     fig.savefig(out / "time_memory.png", dpi=120)
