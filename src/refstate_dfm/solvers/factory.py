@@ -7,10 +7,9 @@ imported only when asked for). Both Krylov solvers get GMRES's keys (``gmres_res
 ``gmres_tolerance``, ``gmres_max_iterations``) and an absolute tolerance of a tenth of Newton's
 (the RMS residual tolerance in the 2-norm), so that Newton's iteration counts are unchanged.
 
-``"auto"`` stays direct at every size: the block preconditioner of ``"iterative"`` converges on
-Salt Cove in the stick regime but is 4-22x slower per Newton step than pardiso at the sizes
-where the LU fits, and it still falls back to the LU once cells open in the slip regime
-(docs/iterative_solvers.md).
+``"auto"`` stays direct at every size: ``"iterative"`` is 7-17x slower per Newton step than
+pardiso where the LU fits (docs/iterative_solvers.md). Switching to it above the size where the
+LU stops fitting (about 4e5 unknowns on 24 GB), as issue 17 asks, is not done yet.
 The model calls :func:`make_linear_solver` and knows nothing of the backends.
 """
 from __future__ import annotations
