@@ -278,12 +278,64 @@ def test_scene_keys_and_factory():
     with pytest.raises(SceneError):
         scene.replace(**{"solver.gmres_restart": 0})
     model = rd.build(scene)
-    assert isinstance(model.solver, DirectSolver)  # "auto" is direct at every size (solvers/factory.py)
+    assert isinstance(model.solver, DirectSolver)  # "auto": direct while the LU fits (solvers/factory.py)
+    assert model.solver.auto.solver == "direct" and model.solver.auto.unknowns == model.unknowns.total
     it = make_linear_solver("iterative", model)
     assert isinstance(it, IterativeSolver) and it.restart == 40
     assert it.atol == pytest.approx(0.1 * scene.solver.newton_tolerance * model.unknowns.total ** 0.5)
     other = model.with_scene(scene.replace(**{"solver.linear_solver": "iterative", "solver.gmres_restart": 7}))
     assert isinstance(other.solver, IterativeSolver) and other.solver.restart == 7
+
+
+def test_auto_switches_to_iterative_where_the_lu_does_not_fit(monkeypatch):
+    """``"auto"``: direct while the direct run's estimate (model and LU) <= auto_memory_fraction x
+    memory, iterative above, or iterative from ``auto_iterative_unknowns`` on; the iterative
+    fallback's bound is where the direct run fits."""
+    from refstate_dfm.io.summary import _linear_solver
+    from refstate_dfm.solvers import factory
+
+    for backend in ("pardiso", "scipy"):
+        n = np.array([10**3, 10**4, 10**5, 10**6, 10**7])
+        b = np.array([factory.lu_bytes(int(k), backend) for k in n])
+        assert np.all(b > 0) and np.all(np.diff(b / n) > 0)  # superlinear: c n log2 n
+        assert factory.run_bytes(10**6, backend) == pytest.approx(
+            factory.lu_bytes(10**6, backend) + factory.MODEL_BYTES_PER_UNKNOWN * 10**6)
+        limit = 4e9
+        m = factory.max_direct_unknowns(backend, limit)
+        assert factory.run_bytes(m, backend) <= limit < factory.run_bytes(m + 1, backend)
+        assert factory.max_direct_unknowns(backend, limit, fixed=1000) == 999
+    c = factory.auto_choice(10**6, memory_fraction=0.5, memory=10**15)
+    assert c.solver == "direct" and c.limit_bytes == 0.5e15
+    c = factory.auto_choice(10**6, memory_fraction=0.5, memory=10**9)
+    assert c.solver == "iterative" and c.run_bytes > c.limit_bytes and c.max_direct_unknowns < 10**6
+    assert factory.auto_choice(5000, fixed_unknowns=5000).solver == "iterative"
+    assert factory.auto_choice(4999, fixed_unknowns=5000, memory=1).solver == "direct"  # whatever the memory
+    assert 0 < factory.physical_memory() < 2**50
+
+    scene = load_scene(SCENES / "single_fracture.toml")
+    for bad in ({"solver.auto_memory_fraction": 0}, {"solver.auto_memory_fraction": 1.5},
+                {"solver.auto_iterative_unknowns": -1}, {"solver.auto_iterative_unknowns": 2.5}):
+        with pytest.raises(SceneError, match=next(iter(bad)).split(".")[1]):
+            scene.replace(**bad)
+    direct = rd.build(scene)
+    n = direct.unknowns.total
+    # a fixed size at the model's unknowns: iterative, the same X0 and Newton path as the direct
+    fixed = rd.build(scene.replace(**{"solver.auto_iterative_unknowns": n}))
+    assert isinstance(fixed.solver, IterativeSolver) and fixed.solver.auto.solver == "iterative"
+    assert isinstance(rd.build(scene.replace(**{"solver.auto_iterative_unknowns": n + 1})).solver, DirectSolver)
+    i0, i1 = direct.initialize(), fixed.initialize()
+    assert [h.newton_iterations for h in i1.history] == [h.newton_iterations for h in i0.history]
+    assert _linear_solver(fixed, i1)["auto"]["solver"] == "iterative"
+    # the machine's memory: an LU estimated above half of it takes the iterative solver
+    est = factory.run_bytes(n, factory.resolve_backend("auto"))
+    monkeypatch.setattr(factory, "physical_memory", lambda: int(est))  # the limit: 0.75 x the estimate
+    small = rd.build(scene)
+    assert isinstance(small.solver, IterativeSolver) and small.solver.auto.run_bytes > small.solver.auto.limit_bytes
+    assert small.solver.fallback_max_size == small.solver.auto.max_direct_unknowns < n
+    monkeypatch.undo()
+    # with_scene rebuilds the solver when the auto keys change
+    assert isinstance(direct.with_scene(scene.replace(**{"solver.auto_iterative_unknowns": 1})).solver,
+                      IterativeSolver)
 
 
 def test_summary_reports_krylov_iterations():

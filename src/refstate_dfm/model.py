@@ -678,10 +678,11 @@ class Model:
             nodes = self.operators["flow"].fracture.dirichlet_nodes
             new.fracture_bc = fracture_boundary_pressure(scene, self.mdg, nodes) if nodes.size else np.zeros(0)
         gmres = ("linear_solver", "gmres_restart", "gmres_tolerance", "gmres_max_iterations", "newton_tolerance",
-                 "amg_strength", "amg_cycle", "amg_wall_modes")
-        if any(getattr(scene.solver, k) != getattr(self.scene.solver, k) for k in gmres) and (
-                scene.solver.linear_solver != self.scene.solver.linear_solver
-                or not isinstance(self.solver, DirectSolver)):
+                 "amg_strength", "amg_cycle", "amg_wall_modes", "auto_memory_fraction", "auto_iterative_unknowns")
+        changed = {k for k in gmres if getattr(scene.solver, k) != getattr(self.scene.solver, k)}
+        auto = {"auto_memory_fraction", "auto_iterative_unknowns"}  # "auto" may choose another solver
+        if changed and ("linear_solver" in changed or not isinstance(self.solver, DirectSolver)
+                        or (scene.solver.linear_solver == "auto" and changed & auto)):
             new.solver = make_linear_solver(scene.solver.linear_solver, new)
         reset = getattr(new.solver, "reset", None) if reset_solver else None
         if reset is not None:  # a fresh ordering as in a new model: the result does not depend on earlier solves

@@ -629,10 +629,17 @@ class Solver:
 
     newton_tolerance: float = _spec(1e-10, _number(gt=0), "-")
     max_newton_iterations: int = _spec(50, _integer(ge=1))
-    #: "auto": pardiso where it installs, else SuperLU, at every size (solvers/factory.py; the
-    #: iterative solver is slower than pardiso where the LU fits, docs/iterative_solvers.md); "direct":
-    #: SuperLU; "iterative": block-preconditioned GMRES (pyamg); "petsc": the PETSc backend (petsc4py)
+    #: "auto": the direct solver (pardiso where it installs, else SuperLU) while its LU fits, the
+    #: iterative solver above (solvers/factory.py: the iterative solver is slower than pardiso where
+    #: the LU fits, docs/iterative_solvers.md); "direct": SuperLU; "iterative": block-preconditioned
+    #: GMRES (pyamg); "petsc": the PETSc backend (petsc4py)
     linear_solver: str = _spec("auto", _choice("auto", "direct", "pardiso", "iterative", "petsc"))
+    #: "auto" takes the iterative solver when a direct run's estimated peak memory (the model and
+    #: the LU, solvers.factory.run_bytes) exceeds this fraction of the machine's physical memory
+    auto_memory_fraction: float = _spec(0.75, _number(gt=0, le=1), "-")
+    #: "auto": the iterative solver from this many unknowns on, the direct solver below, whatever
+    #: the memory (the same on every machine); 0: by the memory estimate
+    auto_iterative_unknowns: int = _spec(0, _integer(ge=0))
     gmres_restart: int = _spec(40, _integer(ge=1))  # GMRES restart length (iterative)
     #: relative GMRES tolerance |b - A x| <= tol |b|: the inexact-Newton forcing term (iterative);
     #: 1e-12: with the wall modes in the AMG (amg_wall_modes) Salt Cove's semi-smooth Newton took

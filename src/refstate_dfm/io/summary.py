@@ -79,6 +79,9 @@ def _linear_solver(model: Any, init: Any) -> dict[str, Any]:
     cost = getattr(init, "cost", None)
     if callable(cost):
         out.update(cost())
+    auto = getattr(solver, "auto", None)  # solver.linear_solver "auto": what it chose and why
+    if auto is not None:
+        out["auto"] = auto.to_dict()
     krylov = getattr(solver, "krylov", None)  # the iterative solver: GMRES iterations per Newton step
     if krylov is not None:
         out["krylov"] = krylov.to_dict()

@@ -68,8 +68,8 @@ from .linear import DirectSolver, Factorization, KrylovError, LinearSolverError,
 
 log = logging.getLogger(__name__)
 
-#: the direct fallback of a failed Krylov solve is tried up to this many unknowns (the LU of
-#: 400k unknowns of a 3-field Salt Cove system took 9.3 GB, issue 17)
+#: the direct fallback of a failed Krylov solve is tried up to this many unknowns by default (the
+#: scene's solver, solvers/factory.py, sets it where a direct run fits by its memory estimate)
 FALLBACK_MAX_SIZE = 300_000
 #: the smallest relative GMRES residual asked for (round-off of the equilibrated systems)
 ROUNDOFF_RTOL = 1e-13
