@@ -13,7 +13,8 @@ against the reference run (unrefined, finest level), per quantity (t_n, |t_t|, s
 and the fracture pressure change after the injection) and per region (cells within 2 h_fracture
 of a tip or intersection, "singular", vs the rest, "regular"; each normalized by the norm over
 all cells so the squares add up). ``--docs`` writes docs/data/accuracy/fracture_regions.{csv,json},
-the pointwise-error plot docs/figures/accuracy/fracture_pointwise.png and the generated section
+the pointwise-error plot docs/figures/accuracy/fracture_pointwise.png, the errors at equal wall time
+against the uniform ladder (``equal_time``) and the generated section
 ``fracture_regions`` of docs/accuracy_cost.md. Not a test; timings are of a shared machine.
 """
 from __future__ import annotations
@@ -118,6 +119,31 @@ def orders(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def equal_time(rows: list[dict], base: str = "uniform", region: str = "") -> str:
+    """Each other run's error against the ``base`` ladder's at the same wall time: the base's
+    error interpolated log-log in the wall time between its bracketing runs (outside its range:
+    not reported), divided by the run's. > 1: the run is that many times more accurate than the
+    base ladder at its cost. ``region``: "" all cells, else one of ``REGIONS``."""
+    suffix = f"_{region}" if region else ""
+    ladder = sorted((r for r in rows if r["group"] == base and r.get("t_total") and "err_traction_n" in r),
+                    key=lambda r: r["t_total"])
+    t = np.log([r["t_total"] for r in ladder])
+    lines = []
+    for r in rows:
+        if r["group"] in ("reference", base) or not r.get("t_total") or "err_traction_n" not in r:
+            continue
+        x = np.log(r["t_total"])
+        if len(ladder) < 2 or not (t[0] <= x <= t[-1]):
+            lines.append(f"- {r['label']} ({r['t_total']:.0f} s): outside the {base} ladder's wall times")
+            continue
+        parts = []
+        for q in REGION_QUANTITIES:
+            e = np.log([lr[f"err_{q}{suffix}"] for lr in ladder])
+            parts.append(f"{QUANTITY_NAMES[q]} {np.exp(np.interp(x, t, e)) / r[f'err_{q}{suffix}']:.2f}x")
+        lines.append(f"- {r['label']} ({r['t_total']:.0f} s): " + ", ".join(parts))
+    return "\n".join(lines)
+
+
 def plot_pointwise(arrays: dict, labels: list[str], out: Path, n_fractures: int = 3) -> Path:
     import matplotlib.pyplot as plt
 
@@ -197,7 +223,11 @@ def main(argv: list[str] | None = None) -> int:
     labels = [r["label"] for r in rows if r["group"] != "reference" and r["label"] in arrays]
     chosen = [lab for lab in labels if lab.startswith(("h_fracture=1", "h_fracture=2"))][:4] or labels[:3]
     fig = plot_pointwise(arrays, chosen, figs / "fracture_pointwise.png")
-    table = md_table(rows) + "\n\nObserved orders:\n\n" + orders(rows)
+    table = (md_table(rows) + "\n\nObserved orders:\n\n" + orders(rows)
+             + "\n\nAt equal wall time, the uniform ladder's error over the run's (log-log interpolation), "
+             + "all cells:\n\n" + equal_time(rows)
+             + f"\n\nthe same, cells {REGIONS[1]} (not within 2 h_fracture of a tip or intersection):\n\n"
+             + equal_time(rows, region=REGIONS[1]))
     print(table)
     print(json.dumps({"figure": str(fig)}))
     if args.docs:

@@ -34,10 +34,11 @@ CHOICES = ("auto", "direct", "pardiso", "iterative", "petsc")
 #: 850k unknowns factorized by DirectSolver (benchmarks/lu_memory.py,
 #: docs/figures/iterative/lu_memory.json); pardiso's nested dissection and SuperLU's COLAMD
 LU_BYTES_COEFFICIENT = {"pardiso": 182.5, "scipy": 318.8}
-#: the rest of a direct run's peak per unknown (mesh, operators, assembly): the synthetic-network
-#: initializations with pardiso at 347k and 836k unknowns peaked at 2.31 and 5.56 GB, their LUs
-#: (lu_bytes) 1.2 and 3.0 GB (benchmarks/iterative_solver.py, docs/iterative_solvers.md)
-MODEL_BYTES_PER_UNKNOWN = 3100.0
+#: the rest of a direct run's peak per unknown (mesh, operators, assembly, a forward run and its
+#: records), the largest measured at >= 3e5 unknowns, rounded up: Salt Cove initializations with
+#: a forward run (the accuracy study's runs) 6.3-6.7 kB per unknown above lu_bytes at 338k to
+#: 1.1M unknowns; the synthetic network's initializations alone 3.1 kB (docs/iterative_solvers.md)
+MODEL_BYTES_PER_UNKNOWN = 7000.0
 
 
 def physical_memory() -> int:
