@@ -38,6 +38,7 @@ from refstate_dfm.studies.accuracy import (
     default_forward,
     fracture_pointwise,
     machine_description,
+    nearest_segment,
     region_masks,
     run_study,
     scene_errors,
@@ -66,6 +67,26 @@ def plan(scene, levels, refined, ratio, reference, reference_ratio: float = 1.0)
     return StudyPlan("salt_cove_regions", configs, scene, ref, default_forward(scene))
 
 
+PROLONGED = ("traction_n", "traction_t", "aperture", "pressure")
+
+
+def prolonged_errors(run: dict, ref: dict) -> dict[str, float]:
+    """Relative L2 errors on the *reference's* fracture cells: each reference cell takes the value
+    of the run's cell nearest its midpoint (the run's piecewise-constant field prolonged), so
+    every run is measured on the same cells. :func:`scene_errors` compares each run's cells with
+    the reference's averages over them instead, which credits coarse cells with averaging out
+    what they do not resolve."""
+    ff = FractureMesh(ref["segments"])
+    owner, _ = nearest_segment(run["segments"], ff.centers)
+    w = ff.lengths
+    out = {}
+    for q in PROLONGED:
+        if q in run and q in ref:
+            norm = float(np.sqrt(np.sum(w * ref[q] ** 2)))
+            out[f"perr_{q}"] = float(np.sqrt(np.sum(w * (run[q][owner] - ref[q]) ** 2))) / norm if norm > 0 else np.nan
+    return out
+
+
 def rows_of(records, cache: Path) -> tuple[list[dict], dict]:
     ref_rec = next(r for r in records if r.config.group == "reference")
     ref = dict(np.load(cache / f"{ref_rec.key}.npz"))
@@ -82,6 +103,7 @@ def rows_of(records, cache: Path) -> tuple[list[dict], dict]:
             arrays[rec.config.label] = run
             for k, v in scene_errors(run, ref, memo).items():
                 row[f"err_{k}"] = v
+            row.update(prolonged_errors(run, ref))
         rows.append(row)
     return rows, {"reference": ref, **arrays}
 
@@ -103,6 +125,16 @@ def md_table(rows: list[dict]) -> str:
     return "\n".join(out)
 
 
+def prolonged_table(rows: list[dict]) -> str:
+    head = ["run", "cells", "wall (s)"] + [QUANTITY_NAMES[q] for q in PROLONGED]
+    out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in rows:
+        if r["group"] != "reference" and "perr_traction_n" in r:
+            out.append("| " + " | ".join([r["label"], str(r["cells"]), f"{r['t_total']:.0f}"]
+                                         + [f"{r.get(f'perr_{q}', float('nan')):.3g}" for q in PROLONGED]) + " |")
+    return "\n".join(out)
+
+
 def orders(rows: list[dict]) -> str:
     lines = []
     for group in ("uniform", "default", "graded"):
@@ -119,11 +151,13 @@ def orders(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
-def equal_time(rows: list[dict], base: str = "uniform", region: str = "") -> str:
+def equal_time(rows: list[dict], base: str = "uniform", region: str = "", prefix: str = "err",
+               quantities: tuple[str, ...] = REGION_QUANTITIES) -> str:
     """Each other run's error against the ``base`` ladder's at the same wall time: the base's
     error interpolated log-log in the wall time between its bracketing runs (outside its range:
     not reported), divided by the run's. > 1: the run is that many times more accurate than the
-    base ladder at its cost. ``region``: "" all cells, else one of ``REGIONS``."""
+    base ladder at its cost. ``region``: "" all cells, else one of ``REGIONS``; ``prefix``
+    ``"perr"``: the errors on the reference's cells (:func:`prolonged_errors`)."""
     suffix = f"_{region}" if region else ""
     ladder = sorted((r for r in rows if r["group"] == base and r.get("t_total") and "err_traction_n" in r),
                     key=lambda r: r["t_total"])
@@ -137,9 +171,9 @@ def equal_time(rows: list[dict], base: str = "uniform", region: str = "") -> str
             lines.append(f"- {r['label']} ({r['t_total']:.0f} s): outside the {base} ladder's wall times")
             continue
         parts = []
-        for q in REGION_QUANTITIES:
-            e = np.log([lr[f"err_{q}{suffix}"] for lr in ladder])
-            parts.append(f"{QUANTITY_NAMES[q]} {np.exp(np.interp(x, t, e)) / r[f'err_{q}{suffix}']:.2f}x")
+        for q in quantities:
+            e = np.log([lr[f"{prefix}_{q}{suffix}"] for lr in ladder])
+            parts.append(f"{QUANTITY_NAMES[q]} {np.exp(np.interp(x, t, e)) / r[f'{prefix}_{q}{suffix}']:.2f}x")
         lines.append(f"- {r['label']} ({r['t_total']:.0f} s): " + ", ".join(parts))
     return "\n".join(lines)
 
@@ -227,7 +261,10 @@ def main(argv: list[str] | None = None) -> int:
              + "\n\nAt equal wall time, the uniform ladder's error over the run's (log-log interpolation), "
              + "all cells:\n\n" + equal_time(rows)
              + f"\n\nthe same, cells {REGIONS[1]} (not within 2 h_fracture of a tip or intersection):\n\n"
-             + equal_time(rows, region=REGIONS[1]))
+             + equal_time(rows, region=REGIONS[1])
+             + "\n\nErrors on the reference's cells (each run's field prolonged, `prolonged_errors`):\n\n"
+             + prolonged_table(rows) + "\n\nand at equal wall time against the uniform ladder:\n\n"
+             + equal_time(rows, prefix="perr", quantities=PROLONGED))
     print(table)
     print(json.dumps({"figure": str(fig)}))
     if args.docs:
