@@ -326,7 +326,7 @@ def test_auto_switches_to_iterative_where_the_lu_does_not_fit(monkeypatch):
     i0, i1 = direct.initialize(), fixed.initialize()
     assert [h.newton_iterations for h in i1.history] == [h.newton_iterations for h in i0.history]
     assert _linear_solver(fixed, i1)["auto"]["solver"] == "iterative"
-    # the machine's memory: an LU estimated above half of it takes the iterative solver
+    # the machine's memory: a direct run estimated above 0.75 of it takes the iterative solver
     est = factory.run_bytes(n, factory.resolve_backend("auto"))
     monkeypatch.setattr(factory, "physical_memory", lambda: int(est))  # the limit: 0.75 x the estimate
     small = rd.build(scene)

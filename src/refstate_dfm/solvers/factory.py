@@ -31,7 +31,7 @@ CHOICES = ("auto", "direct", "pardiso", "iterative", "petsc")
 
 #: c of the direct solver's peak memory above the matrix, c n log2(n) bytes for n unknowns: the
 #: least-squares fit of the first Newton Jacobians of the synthetic-network scene from 87k to
-#: 850k unknowns factorized by DirectSolver (benchmarks/lu_memory.py,
+#: 836k unknowns factorized by DirectSolver (benchmarks/lu_memory.py,
 #: docs/figures/iterative/lu_memory.json); pardiso's nested dissection and SuperLU's COLAMD
 LU_BYTES_COEFFICIENT = {"pardiso": 182.5, "scipy": 318.8}
 #: the rest of a direct run's peak per unknown (mesh, operators, assembly, a forward run and its
