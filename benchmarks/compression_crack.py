@@ -15,6 +15,11 @@ default, 0.5), ``--gradient`` a fixed mesh size gradient (default: 2.5 h/a, self
     python benchmarks/compression_crack.py --levels 10 20 40 --gradient 0.25 --tip 1
     python benchmarks/compression_crack.py --levels 10 20 40 --modes   # mode I vs mode II, no contact
 
+Each ladder row also has the normal contact traction t_n against the exact, uniform sigma_n
+(relative L2, tips excluded / included), the normal force on the crack relative to sigma_n 2a
+(minus 1) and t_n / sigma_n of the two cells next to each tip (the tip cell, then its
+neighbour): where the traction error lives. ``--record FILE`` writes the rows as JSON.
+
 ``--modes``: on the compression crack's ungraded mesh, the open traction-free crack (contact
 off) loaded by a far-field shear (mode II, the same slip profile as the compression case) and by
 a far-field tension (mode I, Sneddon's opening): which mode the tips' error belongs to.
@@ -22,7 +27,9 @@ a far-field tension (mode I, Sneddon's opening): which mode the tips' error belo
 from __future__ import annotations
 
 import argparse
+import json
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -32,7 +39,16 @@ from refstate_dfm.equations.mechanics import build_mechanics_operators, mechanic
 from refstate_dfm.geometry.cleanup import clean_network
 from refstate_dfm.geometry.mesher import mesh_network
 from refstate_dfm.grids.mdgrid import FRACTURE_WALL, build_mdgrid
-from refstate_dfm.verification.analytic import LAM, MU, NU, A, E, compression_drop, compression_frame
+from refstate_dfm.verification.analytic import (
+    LAM,
+    MU,
+    NU,
+    A,
+    E,
+    compression_drop,
+    compression_frame,
+    compression_traction,
+)
 from refstate_dfm.verification.problems import (
     BOX,
     TIP_EXCLUSION,
@@ -101,6 +117,7 @@ def main() -> None:
     ap.add_argument("--hfar", type=float, default=20.0, help="h_far / h")
     ap.add_argument("--offsets", action="store_true", help="5-position geometric mean")
     ap.add_argument("--modes", action="store_true", help="open crack, mode I vs mode II (module docstring)")
+    ap.add_argument("--record", default=None, help="write the ladder's rows to this JSON file")
     a = ap.parse_args()
     if a.modes:
         print("a/h | mode I error | (a_eff - a)/h | mode II error | (a_eff - a)/h")
@@ -115,8 +132,9 @@ def main() -> None:
         levels = [compression_refinement(n, a.tip) for n in (a.cells or (20, 40, 80, 160, 320))]
     kw = dict(tip_refinement=a.tip, size_gradient=a.gradient, h_far_factor=a.hfar)
     print("a/h | cells | fracture cells | error (tips excl.) | tips incl. | (a_eff - a)/h | order | order incl. "
-          "| seconds")
+          "| t_n error (tips excl.) | tips incl. | force - 1 | t_n/sigma_n at the tips (cell 1, 2) | seconds")
     rows = []
+    sn = compression_traction()[1]
     for k in levels:
         t0 = time.perf_counter()
         if a.offsets:
@@ -128,16 +146,31 @@ def main() -> None:
         n = r["fracture_cells"]
         orders = ["", ""] if not rows else [
             f"{np.log(rows[-1][key] / r[key]) / np.log(n / rows[-1]['n']):.2f}" for key in ("error", "error_tips")]
+        one = r["runs"][0] if a.offsets else r  # the tip cells of the first (centred) position
+        order = np.argsort(one["s"])
+        tips = [float(one["traction"][i, 1] / sn) for i in (*order[:2], *order[::-1][:2])]
+        force = float(np.mean([x["force_error"] for x in r["runs"]])) if a.offsets else r["force_error"]
         print(f"{k:.2f} | {cells} | {n} | {100 * r['error']:.3f} % | {100 * r['error_tips']:.3f} % | "
-              f"{(r['a_eff'] - A) * k / A:+.3f} | {orders[0]} | {orders[1]} | {time.perf_counter() - t0:.1f}",
-              flush=True)
-        rows.append({"n": n, "error": r["error"], "error_tips": r["error_tips"]})
+              f"{(r['a_eff'] - A) * k / A:+.3f} | {orders[0]} | {orders[1]} | "
+              f"{100 * r['traction_error']:.3f} % | {100 * r['traction_error_tips']:.2f} % | {100 * force:+.2f} % | "
+              f"{', '.join(f'{x:.2f}' for x in tips)} | {time.perf_counter() - t0:.1f}", flush=True)
+        rows.append({"n": n, "a_over_h": float(k), "cells": int(cells), "error": r["error"],
+                     "error_tips": r["error_tips"], "traction_error": r["traction_error"],
+                     "traction_error_tips": r["traction_error_tips"], "force_error": force,
+                     "tip_traction_ratio": tips, "seconds": time.perf_counter() - t0})
     for lo in rows:
         for hi in rows:
             if hi["n"] == 4 * lo["n"]:
                 print(f"order {lo['n']} -> {hi['n']} fracture cells: "
                       f"{np.log(lo['error'] / hi['error']) / np.log(4):.2f} (tips excl.), "
-                      f"{np.log(lo['error_tips'] / hi['error_tips']) / np.log(4):.2f} (tips incl.)")
+                      f"{np.log(lo['error_tips'] / hi['error_tips']) / np.log(4):.2f} (tips incl.); t_n "
+                      f"{np.log(lo['traction_error'] / hi['traction_error']) / np.log(4):.2f} (tips excl.), "
+                      f"{np.log(lo['traction_error_tips'] / hi['traction_error_tips']) / np.log(4):.2f} (tips incl.)")
+    if a.record:
+        out = {"tip_refinement": a.tip, "size_gradient": a.gradient, "h_far_factor": a.hfar,
+               "offsets": bool(a.offsets), "rows": rows}
+        Path(a.record).parent.mkdir(parents=True, exist_ok=True)
+        Path(a.record).write_text(json.dumps(out, indent=1) + "\n")
 
 
 if __name__ == "__main__":

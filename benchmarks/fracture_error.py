@@ -42,6 +42,7 @@ from refstate_dfm.studies.accuracy import (
     region_masks,
     run_study,
     scene_errors,
+    singular_points,
     update_markers,
     write_table,
 )
@@ -70,24 +71,65 @@ def plan(scene, levels, refined, ratio, reference, reference_ratio: float = 1.0)
 PROLONGED = ("traction_n", "traction_t", "aperture", "pressure")
 
 
-def prolonged_errors(run: dict, ref: dict) -> dict[str, float]:
+def prolonged_errors(run: dict, ref: dict, exclude: float | None = None) -> dict[str, float]:
     """Relative L2 errors on the *reference's* fracture cells: each reference cell takes the value
     of the run's cell nearest its midpoint (the run's piecewise-constant field prolonged), so
     every run is measured on the same cells. :func:`scene_errors` compares each run's cells with
     the reference's averages over them instead, which credits coarse cells with averaging out
-    what they do not resolve."""
+    what they do not resolve. ``exclude`` (m): also ``perr_{q}_far``, the relative error over the
+    reference's cells farther than ``exclude`` from every tip and intersection (one fixed set of
+    cells for all runs, the Salt Cove analogue of the verification cracks' "tips excluded")."""
+    from scipy.spatial import cKDTree
+
     ff = FractureMesh(ref["segments"])
     owner, _ = nearest_segment(run["segments"], ff.centers)
     w = ff.lengths
+    masks = {"": np.ones(w.size, dtype=bool)}
+    if exclude is not None:
+        pts = singular_points(ref["segments"], ref["box"])
+        masks["_far"] = cKDTree(pts).query(ff.centers)[0] > exclude if pts.size else masks[""]
     out = {}
     for q in PROLONGED:
         if q in run and q in ref:
-            norm = float(np.sqrt(np.sum(w * ref[q] ** 2)))
-            out[f"perr_{q}"] = float(np.sqrt(np.sum(w * (run[q][owner] - ref[q]) ** 2))) / norm if norm > 0 else np.nan
+            for suffix, m in masks.items():
+                norm = float(np.sqrt(np.sum(w[m] * ref[q][m] ** 2)))
+                diff = float(np.sqrt(np.sum(w[m] * (run[q][owner][m] - ref[q][m]) ** 2)))
+                out[f"perr_{q}{suffix}"] = diff / norm if norm > 0 else np.nan
+    if exclude is not None:
+        out["perr_far_fraction"] = float(np.sum(w[masks["_far"]]) / np.sum(w))
     return out
 
 
-def rows_of(records, cache: Path) -> tuple[list[dict], dict]:
+def contact_extremes(run: dict) -> dict[str, float]:
+    """The contact traction's extremes of X0: the cells with t_n >= 0 (open, under an in-situ
+    compression of ~65 MPa on every Salt Cove fracture) and the largest |t_n| over the median
+    |t_n|, each with the distance of those cells' midpoints from the nearest tip or intersection
+    (median, m): where the traction is wrong pointwise (docs/accuracy_cost.md)."""
+    from scipy.spatial import cKDTree
+
+    seg, tn = run["segments"], run["traction_n"]
+    mid = 0.5 * (seg[:, :2] + seg[:, 2:])
+    pts = singular_points(seg, run["box"])
+    dist = cKDTree(pts).query(mid)[0] if pts.size else np.full(tn.size, np.inf)
+    open_ = tn >= 0.0
+    peak = int(np.argmax(np.abs(tn)))
+    return {"open_cells": int(open_.sum()),
+            "open_distance": float(np.median(dist[open_])) if open_.any() else float("nan"),
+            "tn_peak_ratio": float(np.abs(tn[peak]) / np.median(np.abs(tn))), "tn_peak_distance": float(dist[peak])}
+
+
+def extremes_table(rows: list[dict]) -> str:
+    head = ["run", "fracture cells", "open cells (t_n >= 0)", "their distance (m, median)",
+            "max \\|t_n\\| / median", "its distance (m)"]
+    out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in rows:
+        if "open_cells" in r:
+            out.append(f"| {r['label']} | {r['fracture_cells']} | {r['open_cells']} | {r['open_distance']:.3g} | "
+                       f"{r['tn_peak_ratio']:.2f} | {r['tn_peak_distance']:.3g} |")
+    return "\n".join(out)
+
+
+def rows_of(records, cache: Path, exclude: float | None = None) -> tuple[list[dict], dict]:
     ref_rec = next(r for r in records if r.config.group == "reference")
     ref = dict(np.load(cache / f"{ref_rec.key}.npz"))
     memo: dict = {}
@@ -98,12 +140,14 @@ def rows_of(records, cache: Path) -> tuple[list[dict], dict]:
                "h_fracture": res.get("h_fracture"), "cells": res.get("cells"),
                "fracture_cells": res.get("fracture_cells"), "t_total": res.get("seconds", {}).get("total"),
                "t_mesh": res.get("seconds", {}).get("mesh"), "load_average": res.get("load_average")}
+        if res.get("status") in ("ok", "not_converged"):
+            row.update(contact_extremes(ref if rec is ref_rec else dict(np.load(cache / f"{rec.key}.npz"))))
         if rec is not ref_rec and res.get("status") in ("ok", "not_converged"):
             run = dict(np.load(cache / f"{rec.key}.npz"))
             arrays[rec.config.label] = run
             for k, v in scene_errors(run, ref, memo).items():
                 row[f"err_{k}"] = v
-            row.update(prolonged_errors(run, ref))
+            row.update(prolonged_errors(run, ref, exclude))
         rows.append(row)
     return rows, {"reference": ref, **arrays}
 
@@ -125,13 +169,15 @@ def md_table(rows: list[dict]) -> str:
     return "\n".join(out)
 
 
-def prolonged_table(rows: list[dict]) -> str:
+def prolonged_table(rows: list[dict], suffix: str = "") -> str:
+    """The errors of :func:`prolonged_errors` (``suffix`` "_far": away from the singular points)."""
     head = ["run", "cells", "wall (s)"] + [QUANTITY_NAMES[q] for q in PROLONGED]
     out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
-        if r["group"] != "reference" and "perr_traction_n" in r:
+        if r["group"] != "reference" and f"perr_traction_n{suffix}" in r:
             out.append("| " + " | ".join([r["label"], str(r["cells"]), f"{r['t_total']:.0f}"]
-                                         + [f"{r.get(f'perr_{q}', float('nan')):.3g}" for q in PROLONGED]) + " |")
+                                         + [f"{r.get(f'perr_{q}{suffix}', float('nan')):.3g}" for q in PROLONGED])
+                       + " |")
     return "\n".join(out)
 
 
@@ -242,14 +288,17 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--reference", type=float, default=0.25)
     p.add_argument("--reference-ratio", type=float, default=1.0,
                    help="tip and intersection refinement of the reference (1: ungraded, the default)")
+    p.add_argument("--exclude", type=float, default=None,
+                   help="also the errors on the reference's cells farther than this (m) from tips and intersections")
+    p.add_argument("--cached-only", action="store_true", help="run nothing; tables from the cached runs")
     p.add_argument("--docs", action="store_true")
     p.add_argument("--out", default="fracture_error_study")
     args = p.parse_args(argv)
     scene = load_scene(args.scene)
     cache = Path(args.cache)
     pl = plan(scene, args.levels, args.refined, args.ratio, args.reference, args.reference_ratio)
-    records = run_study(pl, cache)
-    rows, arrays = rows_of(records, cache)
+    records = run_study(pl, cache, cached_only=args.cached_only)
+    rows, arrays = rows_of(records, cache, args.exclude)
     data = Path("docs/data/accuracy") if args.docs else Path(args.out)
     figs = Path("docs/figures/accuracy") if args.docs else Path(args.out)
     meta = {"machine": machine_description(), "forward": pl.forward, "reference": pl.reference.label}
@@ -265,6 +314,13 @@ def main(argv: list[str] | None = None) -> int:
              + "\n\nErrors on the reference's cells (each run's field prolonged, `prolonged_errors`):\n\n"
              + prolonged_table(rows) + "\n\nand at equal wall time against the uniform ladder:\n\n"
              + equal_time(rows, prefix="perr", quantities=PROLONGED))
+    table += "\n\nThe contact traction's extremes of X0 (`contact_extremes`):\n\n" + extremes_table(rows)
+    if args.exclude is not None:
+        far = next((r["perr_far_fraction"] for r in rows if "perr_far_fraction" in r), float("nan"))
+        table += (f"\n\nThe same on the reference's cells farther than {_fmt(args.exclude)} m from every tip and "
+                  f"intersection ({100 * far:.0f} % of the fracture length; one set of cells for all runs):\n\n"
+                  + prolonged_table(rows, "_far") + "\n\nand at equal wall time against the uniform ladder:\n\n"
+                  + equal_time(rows, region="far", prefix="perr", quantities=PROLONGED))
     print(table)
     print(json.dumps({"figure": str(fig)}))
     if args.docs:

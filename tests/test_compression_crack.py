@@ -18,6 +18,7 @@ from refstate_dfm.verification.analytic import (
     compression_drop,
     compression_frame,
     compression_slip,
+    compression_traction,
 )
 from refstate_dfm.verification.problems import compression_refinement, crack_setup, solve_compression_crack
 
@@ -53,8 +54,9 @@ def test_closed_form_displacement_is_the_slipping_crack():
     for s0 in (0.3, -0.6, 0.8):
         # on the crack face: normal stress unchanged, shear at the friction limit (sliding)
         sig = _stress(*(s0 * t + 1e-5 * n), h=1e-8)
-        assert n @ sig @ n == pytest.approx(sn, rel=2e-3)
-        assert t @ sig @ n == pytest.approx(np.sign(tau) * COMPRESSION["friction"] * abs(sn), rel=5e-3)
+        assert n @ sig @ n == pytest.approx(compression_traction()[1], rel=2e-3)
+        assert abs(t @ sig @ n) == pytest.approx(compression_traction()[0], rel=5e-3)
+        assert np.sign(t @ sig @ n) == np.sign(tau)
         up = compression_displacement(*(s0 * t + 1e-10 * n)[:, None])[0]
         um = compression_displacement(*(s0 * t - 1e-10 * n)[:, None])[0]
         assert (up - um) @ t == pytest.approx(np.sign(tau) * compression_slip(np.array([s0]))[0], rel=1e-6)
@@ -112,7 +114,37 @@ def test_fracture_cell_count_of_the_graded_mesh():
         assert abs(st.mdg.fracture.num_cells - 40) <= 1, r
 
 
-def test_default_tip_refinement_meets_one_percent_at_80_fracture_cells():
+@pytest.fixture(scope="module")
+def default_40_80():
+    """The centred crack at 40 and 80 fracture cells with the library's default tip grading."""
+    return tuple(solve_compression_crack(compression_refinement(n)) for n in (40, 80))
+
+
+def test_normal_traction_against_the_closed_form(default_40_80):
+    """The contact traction is uniform in the closed form (t_n = sigma_n, |t_t| = mu |sigma_n|).
+    Measured at 40 / 80 fracture cells (benchmarks/compression_crack.py, record
+    docs/data/verification/tip_traction_0.5.json): t_n error 0.709 / 0.567 % with the tips' outer
+    10 % excluded (order 0.98 from 80 to 320 cells, slow test below), the normal force on the
+    crack -0.77 / -0.81 % (first order: -0.19 % at 320), the median t_n within 0.07 % of
+    sigma_n. Bounds: 1.4-1.8x the measurements (the crack positions scatter the slip error by
+    9 %, the traction error by up to 2x at one level). With the tips included the error is ~10 %
+    on every level and grading (docs/accuracy_cost.md, "The tip cell's traction"): the tip cell
+    carries too little normal traction and its neighbour too much, so the force is right and the
+    pointwise traction there is not (documented, not asserted: it is what a better tip treatment
+    would remove)."""
+    _, sn = compression_traction()
+    mu = COMPRESSION["friction"]
+    for r in default_40_80:
+        t = r["traction"]
+        inner = np.abs(r["s"]) < 0.9
+        assert np.median(t[:, 1]) == pytest.approx(sn, rel=2e-3)
+        # sliding wherever it is closed: |t_t| = mu |t_n| to the solver's tolerance
+        np.testing.assert_allclose(np.abs(t[inner, 0]), mu * np.abs(t[inner, 1]), rtol=1e-6)
+        assert r["traction_error"] < 0.01
+        assert abs(r["force_error"]) < 0.012
+
+
+def test_default_tip_refinement_meets_one_percent_at_80_fracture_cells(default_40_80):
     """Issue 18's target with the library's default refinement ([mesh] tip_refinement = 0.5), at
     equal fracture-cell count (the graded mesh's own 80 cells, a/h = 32): measured 0.793 % (tips
     excluded; 1.126 % included), 0.864 % at most over the 5 crack positions (OFFSETS), order 1.15
@@ -120,7 +152,7 @@ def test_default_tip_refinement_meets_one_percent_at_80_fracture_cells():
     the measurement (the positions scatter by 9 %); a regression of the grading (off: 1.236 %)
     fails it, as does an order below 1 from 40 cells (which the first-order tip error gives)."""
     assert Mesh().tip_refinement == 0.5
-    r40, r80 = (solve_compression_crack(compression_refinement(n)) for n in (40, 80))
+    r40, r80 = default_40_80
     assert (r40["fracture_cells"], r80["fracture_cells"]) == (40, 80)
     for r in (r40, r80):
         assert r["converged"] and np.all(r["states"][np.abs(r["s"]) < 0.9] == 2)  # slipping
@@ -142,6 +174,12 @@ def test_slip_convergence_default_refinement_to_320_cells():
     e = [r["error"] for r in errs]
     assert e[0] <= 0.01 and e[1] < 0.0045 and e[2] < 0.0022
     assert np.log(e[0] / e[2]) / np.log(4) >= 1.0
+    # the normal traction (closed form: sigma_n; measured 0.567 / 0.269 / 0.145 %, order 0.98,
+    # tips excluded) and the normal force (-0.81 / -0.40 / -0.19 %, order 1.05)
+    t = [r["traction_error"] for r in errs]
+    f = [abs(r["force_error"]) for r in errs]
+    assert np.log(t[0] / t[2]) / np.log(4) >= 0.8 and t[2] < 0.002
+    assert np.log(f[0] / f[2]) / np.log(4) >= 0.9
 
 
 @pytest.mark.slow

@@ -90,6 +90,14 @@ def compression_slip(s: np.ndarray) -> np.ndarray:
     return 4.0 * (1.0 - NU**2) * compression_drop() / E * np.sqrt(np.maximum(A**2 - s**2, 0.0))
 
 
+def compression_traction() -> tuple[float, float]:
+    """``(|t_t|, t_n)``, the exact contact traction on the whole crack (Pa, tension positive):
+    the slip changes no normal traction on its plane (:func:`compression_slip`), so t_n =
+    sigma_n everywhere, and the crack slides, so |t_t| = mu |sigma_n| (Coulomb, eq. (4d))."""
+    _, _, sn, _ = compression_frame()
+    return COMPRESSION["friction"] * abs(sn), sn
+
+
 def compression_displacement(x: np.ndarray, y: np.ndarray) -> np.ndarray:
     """Exact plane-strain displacement (N, 2) of the slipping crack (centred at the origin) in
     an infinite medium: the uniform far field (strain (sigma - nu tr(sigma) I) / (2 mu), no

@@ -24,7 +24,10 @@ the library default of ``[mesh]``, 0.5; the tip grading adds (1 - r) a/h fractur
 crack has (3 - r) a/h of them). Errors:
 relative L2 norms (cell-length weighted) of the slip magnitude over the fracture cells farther
 than 0.1a from the tips (``error``) and over all cells (``error_tips``), exact slip at the cell
-centres.
+centres; the same norms of the normal contact traction t_n against the exact, uniform sigma_n
+(``traction_error``, ``traction_error_tips``; the tangential one is mu |t_n| wherever the discrete
+crack slides, so its error is the same), and ``force_error``, the normal force on the crack
+relative to sigma_n 2a, minus 1.
 
 Sneddon setup (as in ``tests/test_sneddon.py``, which asserts its rates). A crack of half-length
 a in the box [-10a, 10a]^2, fluid pressure p0 as ``p_f``, no matrix pressure, contact on
@@ -79,6 +82,7 @@ from .analytic import (
     compression_displacement,
     compression_frame,
     compression_slip,
+    compression_traction,
     mandel_exact,
     sneddon_displacement,
     sneddon_opening,
@@ -223,8 +227,10 @@ def solve_compression_crack(refinement: float, offset=(0.0, 0.0), *, tip_refinem
                             h_far_factor: float = 20.0, size_gradient: float | None = None,
                             newton: NewtonOptions = NewtonOptions()) -> dict:
     """Mesh, discretize and solve the inclined crack under compression (module docstring,
-    :func:`crack_setup`) with ``refinement`` = a/h; slip errors (tips excluded / included), the
-    effective crack length ``a_eff`` (:func:`effective_half_length`), diagnostics, stage timings.
+    :func:`crack_setup`) with ``refinement`` = a/h; slip and normal-traction errors (tips excluded
+    / included; module docstring), the effective crack length ``a_eff``
+    (:func:`effective_half_length`), the contact ``traction`` (Nfc, 2: t_t, t_n in Pa),
+    diagnostics, stage timings.
     ``tip_refinement``: the mesher's ratio (None: the ``[mesh]`` default); ``size_gradient``:
     None for 2.5 h/a (every mesh size scales with h), a number for a fixed gradient."""
     t_start = time.perf_counter()
@@ -238,14 +244,22 @@ def solve_compression_crack(refinement: float, offset=(0.0, 0.0), *, tip_refinem
     jump = (ops.jump @ sp["u_m"]).reshape(-1, 2)
     exact = compression_slip(s)
     slip = np.abs(jump[:, 0])
+    traction = cm.contact_params.t_char * sp["lambda"].reshape(-1, 2)  # (t_t, t_n), Pa
+    _, t_n_exact = compression_traction()
     inner = np.abs(s) < (1.0 - TIP_EXCLUSION) * A
+    every = np.ones(s.size, dtype=bool)
     w = fr.cell_volumes
 
-    def rel(mask: np.ndarray) -> float:
-        return float(np.sqrt(np.sum(w[mask] * (slip[mask] - exact[mask]) ** 2) / np.sum(w[mask] * exact[mask] ** 2)))
+    def rel(mask: np.ndarray, value: np.ndarray = slip, ref: np.ndarray = exact) -> float:
+        ref = np.broadcast_to(ref, value.shape)
+        return float(np.sqrt(np.sum(w[mask] * (value[mask] - ref[mask]) ** 2) / np.sum(w[mask] * ref[mask] ** 2)))
 
     out = {
-        "error": rel(inner), "error_tips": rel(np.ones(s.size, dtype=bool)),
+        "error": rel(inner), "error_tips": rel(every),
+        "traction_error": rel(inner, traction[:, 1], t_n_exact),
+        "traction_error_tips": rel(every, traction[:, 1], t_n_exact),
+        "force_error": float(np.sum(w * traction[:, 1]) / (t_n_exact * np.sum(w)) - 1.0),
+        "traction": traction,
         "a_eff": effective_half_length(s, slip, exact),
         "opening_max": float(np.abs(jump[:, 1]).max()), "cells": g.num_cells, "fracture_cells": fr.num_cells,
         "unknowns": int(cm.unknowns.total), "iterations": res.iterations, "converged": bool(res.converged),
@@ -285,7 +299,7 @@ def compression_level(refinement: int, offsets=OFFSETS, **kwargs) -> dict:
     runs = [solve_compression_crack(refinement, off, **kwargs) for off in offsets]
     out = {"refinement": refinement, "runs": runs,
            "fracture_cells": int(np.mean([r["fracture_cells"] for r in runs]))}
-    for key in ("error", "error_tips"):
+    for key in ("error", "error_tips", "traction_error", "traction_error_tips"):
         out[key] = float(np.exp(np.mean(np.log([r[key] for r in runs]))))
     out["a_eff"] = float(np.mean([r["a_eff"] for r in runs]))
     out["seconds"] = {k: float(sum(r["seconds"][k] for r in runs)) for k in STAGES}
