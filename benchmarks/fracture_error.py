@@ -104,27 +104,35 @@ def contact_extremes(run: dict) -> dict[str, float]:
     """The contact traction's extremes of X0: the cells with t_n >= 0 (open, under an in-situ
     compression of ~65 MPa on every Salt Cove fracture) and the largest |t_n| over the median
     |t_n|, each with the distance of those cells' midpoints from the nearest tip or intersection
-    (median, m): where the traction is wrong pointwise (docs/accuracy_cost.md)."""
+    (median, m) and the open cells by the kind of their nearest singular point (a tip, a T where a
+    fracture ends on another, an X): where the traction is wrong pointwise (docs/accuracy_cost.md)."""
     from scipy.spatial import cKDTree
 
-    seg, tn = run["segments"], run["traction_n"]
+    seg, tn, box = run["segments"], run["traction_n"], run["box"]
     mid = 0.5 * (seg[:, :2] + seg[:, 2:])
-    pts = singular_points(seg, run["box"])
-    dist = cKDTree(pts).query(mid)[0] if pts.size else np.full(tn.size, np.inf)
+    pts = singular_points(seg, box)
+    # the degree of each singular point (1: tip, 3: T, 4: X), from the cell ends meeting there
+    ends, degree = np.unique(np.round(np.concatenate([seg[:, :2], seg[:, 2:]]), 6), axis=0, return_counts=True)
+    deg = degree[cKDTree(ends).query(pts)[1]] if pts.size else np.zeros(0, dtype=int)
+    dist, near = cKDTree(pts).query(mid) if pts.size else (np.full(tn.size, np.inf), np.zeros(tn.size, dtype=int))
     open_ = tn >= 0.0
     peak = int(np.argmax(np.abs(tn)))
-    return {"open_cells": int(open_.sum()),
-            "open_distance": float(np.median(dist[open_])) if open_.any() else float("nan"),
-            "tn_peak_ratio": float(np.abs(tn[peak]) / np.median(np.abs(tn))), "tn_peak_distance": float(dist[peak])}
+    out = {"open_cells": int(open_.sum()),
+           "open_distance": float(np.median(dist[open_])) if open_.any() else float("nan"),
+           "tn_peak_ratio": float(np.abs(tn[peak]) / np.median(np.abs(tn))), "tn_peak_distance": float(dist[peak])}
+    for kind, d in (("tip", 1), ("T", 3), ("X", 4)):
+        out[f"open_near_{kind}"] = int(np.sum(open_ & (deg[near] == d))) if pts.size else 0
+    return out
 
 
 def extremes_table(rows: list[dict]) -> str:
-    head = ["run", "fracture cells", "open cells (t_n >= 0)", "their distance (m, median)",
+    head = ["run", "fracture cells", "open cells (t_n >= 0)", "nearest a tip / T / X", "their distance (m, median)",
             "max \\|t_n\\| / median", "its distance (m)"]
     out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
         if "open_cells" in r:
-            out.append(f"| {r['label']} | {r['fracture_cells']} | {r['open_cells']} | {r['open_distance']:.3g} | "
+            out.append(f"| {r['label']} | {r['fracture_cells']} | {r['open_cells']} | {r['open_near_tip']} / "
+                       f"{r['open_near_T']} / {r['open_near_X']} | {r['open_distance']:.3g} | "
                        f"{r['tn_peak_ratio']:.2f} | {r['tn_peak_distance']:.3g} |")
     return "\n".join(out)
 
