@@ -110,10 +110,7 @@ def contact_extremes(run: dict) -> dict[str, float]:
 
     seg, tn, box = run["segments"], run["traction_n"], run["box"]
     mid = 0.5 * (seg[:, :2] + seg[:, 2:])
-    pts = singular_points(seg, box)
-    # the degree of each singular point (1: tip, 3: T, 4: X), from the cell ends meeting there
-    ends, degree = np.unique(np.round(np.concatenate([seg[:, :2], seg[:, 2:]]), 6), axis=0, return_counts=True)
-    deg = degree[cKDTree(ends).query(pts)[1]] if pts.size else np.zeros(0, dtype=int)
+    pts, deg = singular_points(seg, box, with_degree=True)
     dist, near = cKDTree(pts).query(mid) if pts.size else (np.full(tn.size, np.inf), np.zeros(tn.size, dtype=int))
     open_ = tn >= 0.0
     peak = int(np.argmax(np.abs(tn)))

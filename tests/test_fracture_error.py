@@ -81,6 +81,10 @@ def test_region_split_of_the_fracture_error():
     pts = singular_points(coarse, BOX)
     expect = {(1.0, 5.0), (9.0, 5.0), (5.0, 1.0), (5.0, 5.0)}
     assert {tuple(p) for p in np.round(pts, 12).tolist()} == expect
+    pts_d, deg = singular_points(coarse, BOX, with_degree=True)
+    assert np.array_equal(pts_d, pts)
+    assert {tuple(p): int(d) for p, d in zip(np.round(pts, 12).tolist(), deg)} == {
+        (1.0, 5.0): 1, (9.0, 5.0): 1, (5.0, 1.0): 1, (5.0, 5.0): 3}  # three tips and the T
     near = np.min(np.hypot(mid[:, None, 0] - pts[None, :, 0], mid[:, None, 1] - pts[None, :, 1]), axis=1) < 1.0
     assert np.array_equal(masks["singular"], near) and np.array_equal(masks["regular"], ~near)
     assert masks["singular"].sum() == 2 * 3 + 2 * 3  # 2 cells at each tip, 2 per branch at the T

@@ -832,9 +832,11 @@ def fracture_error(coarse: FractureMesh, fine: FractureMesh, v_coarse: np.ndarra
     return _rel_l2(diff, avg, coarse.lengths)
 
 
-def singular_points(segments: np.ndarray, box: Sequence[float]) -> np.ndarray:
+def singular_points(segments: np.ndarray, box: Sequence[float], *,
+                    with_degree: bool = False) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
     """Fracture tips (cell ends of degree 1 off the box boundary) and intersections (degree >= 3)
-    of fracture cells given as segments, as an ``(n, 2)`` array."""
+    of fracture cells given as segments, as an ``(n, 2)`` array; ``with_degree``: also each
+    point's degree (1 tip, 3 T, 4 X)."""
     ends = np.concatenate([segments[:, :2], segments[:, 2:]])
     scale = max(float(np.ptp(ends)), 1.0)
     keys = np.round(ends / (1e-9 * scale)).astype(np.int64)
@@ -844,7 +846,8 @@ def singular_points(segments: np.ndarray, box: Sequence[float]) -> np.ndarray:
     tol = 1e-9 * scale
     on = ((np.abs(pts[:, 0] - x0) < tol) | (np.abs(pts[:, 0] - x1) < tol)
           | (np.abs(pts[:, 1] - y0) < tol) | (np.abs(pts[:, 1] - y1) < tol))
-    return pts[((deg == 1) & ~on) | (deg >= 3)]
+    keep = ((deg == 1) & ~on) | (deg >= 3)
+    return (pts[keep], deg[keep]) if with_degree else pts[keep]
 
 
 def region_masks(segments: np.ndarray, box: Sequence[float], h: float,
