@@ -118,6 +118,8 @@ def main() -> None:
     ap.add_argument("--offsets", action="store_true", help="5-position geometric mean")
     ap.add_argument("--modes", action="store_true", help="open crack, mode I vs mode II (module docstring)")
     ap.add_argument("--record", default=None, help="write the ladder's rows to this JSON file")
+    ap.add_argument("--tip-width", type=float, default=None,
+                    help="MPSA's crack-tip average width (rad; default: off, the plain average)")
     a = ap.parse_args()
     if a.modes:
         print("a/h | mode I error | (a_eff - a)/h | mode II error | (a_eff - a)/h")
@@ -130,7 +132,7 @@ def main() -> None:
         levels = list(a.levels)
     else:
         levels = [compression_refinement(n, a.tip) for n in (a.cells or (20, 40, 80, 160, 320))]
-    kw = dict(tip_refinement=a.tip, size_gradient=a.gradient, h_far_factor=a.hfar)
+    kw = dict(tip_refinement=a.tip, size_gradient=a.gradient, h_far_factor=a.hfar, tip_width=a.tip_width)
     print("a/h | cells | fracture cells | error (tips excl.) | tips incl. | (a_eff - a)/h | order | order incl. "
           "| t_n error (tips excl.) | tips incl. | force - 1 | t_n/sigma_n at the tips (cell 1, 2) | seconds")
     rows = []
@@ -167,7 +169,7 @@ def main() -> None:
                       f"{np.log(lo['traction_error'] / hi['traction_error']) / np.log(4):.2f} (tips excl.), "
                       f"{np.log(lo['traction_error_tips'] / hi['traction_error_tips']) / np.log(4):.2f} (tips incl.)")
     if a.record:
-        out = {"tip_refinement": a.tip, "size_gradient": a.gradient, "h_far_factor": a.hfar,
+        out = {"tip_refinement": a.tip, "tip_width": a.tip_width, "size_gradient": a.gradient, "h_far_factor": a.hfar,
                "offsets": bool(a.offsets), "rows": rows}
         Path(a.record).parent.mkdir(parents=True, exist_ok=True)
         Path(a.record).write_text(json.dumps(out, indent=1) + "\n")

@@ -122,6 +122,79 @@ def contact_extremes(run: dict) -> dict[str, float]:
     return out
 
 
+BRANCH_KINDS = ("tip", "T_end", "T_through", "X")
+
+
+def branch_profiles(run: dict, cells: int = 6) -> dict[str, np.ndarray]:
+    """t_n / median |t_n| of X0 (positive in compression, 0 where open) on the first ``cells``
+    fracture cells of every branch leaving a singular point, rows = branches (NaN past a branch's
+    end), by kind: ``tip``; ``T_end``, the fracture that ends at a T; ``T_through``, the two
+    branches of the fracture it ends on (the pair of the three closest to opposite); ``X``."""
+    seg, tn, box = run["segments"], run["traction_n"], run["box"]
+    n = seg.shape[0]
+    ends = np.concatenate([seg[:, :2], seg[:, 2:]])
+    scale = max(float(np.ptp(ends)), 1.0)
+    _, first, inv, deg = np.unique(np.round(ends / (1e-9 * scale)).astype(np.int64), axis=0,
+                                   return_index=True, return_inverse=True, return_counts=True)
+    inv = inv.ravel()
+    a, b = inv[:n], inv[n:]
+    incident = [[] for _ in range(deg.size)]
+    for c in range(n):
+        incident[a[c]].append(c)
+        incident[b[c]].append(c)
+    pts_s, deg_s = singular_points(seg, box, with_degree=True)
+    keys_s = {tuple(k) for k in np.round(pts_s / (1e-9 * scale)).astype(np.int64)}
+    med = float(np.median(np.abs(tn)))
+    out: dict[str, list] = {k: [] for k in BRANCH_KINDS}
+    for node in np.flatnonzero(deg != 2):
+        p = ends[first[node]]
+        if tuple(np.round(p / (1e-9 * scale)).astype(np.int64)) not in keys_s:
+            continue  # a fracture end on the box boundary
+        inc = incident[node]
+        away = np.array([(seg[c, 2:] if a[c] == node else seg[c, :2]) - p for c in inc])
+        away /= np.linalg.norm(away, axis=1, keepdims=True)
+        if len(inc) == 1:
+            kinds = ["tip"]
+        elif len(inc) == 3:
+            dots = away @ away.T + 3.0 * np.eye(3)
+            i, j = np.unravel_index(np.argmin(dots), dots.shape)
+            kinds = ["T_through" if k in (i, j) else "T_end" for k in range(3)]
+        else:
+            kinds = ["X"] * len(inc)
+        for c, kind in zip(inc, kinds):
+            chain, at = [c], node
+            while len(chain) < cells:
+                nxt = b[chain[-1]] if a[chain[-1]] == at else a[chain[-1]]
+                if deg[nxt] != 2:
+                    break
+                at = nxt
+                chain.append(next(x for x in incident[nxt] if x != chain[-1]))
+            row = np.full(cells, np.nan)
+            row[:len(chain)] = -tn[chain] / med
+            out[kind].append(row)
+    return {k: np.array(v).reshape(-1, cells) for k, v in out.items()}
+
+
+def branch_table(rows: list[dict], arrays: dict) -> str:
+    """Per run and kind of singular point: the branches' first three cells' t_n / median |t_n|
+    (median over branches, and the largest), and the open first cells."""
+    head = ["run", "kind", "branches", "cell 1: median / largest", "cell 2", "cell 3", "open first cells"]
+    out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for r in rows:
+        run = arrays.get("reference" if r["group"] == "reference" else r["label"])
+        if run is None:
+            continue
+        prof = branch_profiles(run)
+        for kind in BRANCH_KINDS:
+            m = prof[kind]
+            if m.shape[0] == 0:
+                continue
+            cols = [f"{np.nanmedian(m[:, k]):.2f} / {np.nanmax(m[:, k]):.2f}" for k in range(3)]
+            out.append(f"| {r['label']} | {kind} | {m.shape[0]} | " + " | ".join(cols)
+                       + f" | {int(np.sum(m[:, 0] <= 0.0))} |")
+    return "\n".join(out)
+
+
 def extremes_table(rows: list[dict]) -> str:
     head = ["run", "fracture cells", "open cells (t_n >= 0)", "nearest a tip / T / X", "their distance (m, median)",
             "max \\|t_n\\| / median", "its distance (m)"]
@@ -320,6 +393,8 @@ def main(argv: list[str] | None = None) -> int:
              + prolonged_table(rows) + "\n\nand at equal wall time against the uniform ladder:\n\n"
              + equal_time(rows, prefix="perr", quantities=PROLONGED))
     table += "\n\nThe contact traction's extremes of X0 (`contact_extremes`):\n\n" + extremes_table(rows)
+    table += ("\n\nt_n / median |t_n| of X0 on the first cells of the branches leaving each kind of singular "
+              "point (`branch_profiles`):\n\n" + branch_table(rows, arrays))
     if args.exclude is not None:
         far = next((r["perr_far_fraction"] for r in rows if "perr_far_fraction" in r), float("nan"))
         table += (f"\n\nThe same on the reference's cells farther than {_fmt(args.exclude)} m from every tip and "

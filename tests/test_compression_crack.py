@@ -6,6 +6,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from refstate_dfm.discretization.mpsa import TIP_WIDTH
 from refstate_dfm.scene import Mesh
 from refstate_dfm.verification.analytic import (
     COMPRESSION,
@@ -131,8 +132,8 @@ def test_normal_traction_against_the_closed_form(default_40_80):
     force -0.66 to -1.02 % and -0.39 to -0.81 %. With the tips included the error is ~10 %
     on every level and grading (docs/accuracy_cost.md, "The tip cell's traction"): the tip cell
     carries too little normal traction and its neighbour too much, so the force is right and the
-    pointwise traction there is not (documented, not asserted: it is what a better tip treatment
-    would remove)."""
+    pointwise traction there is not; MPSA's optional crack-tip average lowers it 3-4x
+    (test_crack_tip_average_lowers_the_tips_traction_error)."""
     _, sn = compression_traction()
     mu = COMPRESSION["friction"]
     for r in default_40_80:
@@ -143,6 +144,35 @@ def test_normal_traction_against_the_closed_form(default_40_80):
         np.testing.assert_allclose(np.abs(t[inner, 0]), mu * np.abs(t[inner, 1]), rtol=1e-6)
         assert abs(r["force_error"]) < 0.012
     assert default_40_80[0]["traction_error"] < 0.02 and default_40_80[1]["traction_error"] < 0.01
+
+
+@pytest.fixture(scope="module")
+def tip_width_40_80():
+    """The same meshes with MPSA's crack-tip average (tip_width = TIP_WIDTH = 2 rad)."""
+    return tuple(solve_compression_crack(compression_refinement(n), tip_width=TIP_WIDTH) for n in (40, 80))
+
+
+def test_crack_tip_average_lowers_the_tips_traction_error(default_40_80, tip_width_40_80):
+    """MPSA's crack-tip average (``tip_width``, docs/mechanics_discretization.md §3) on the same
+    meshes as the plain average. Measured at 40 / 80 fracture cells, centred crack (over the five
+    positions OFFSETS in brackets): the t_n error with the tips included 11.6 / 10.9 % -> 2.55 /
+    3.75 % (2.50-3.63 / 2.06-4.29 %); every cell's t_n within 0.94-1.14 / 0.61-1.09 sigma_n
+    (0.61-1.30; the plain average opens the tip cell at 80 cells, t_n = 0); slip error 1.758 /
+    0.793 % -> 1.698 / 0.767 % (<= 0.823 % at 80); normal force +0.08 / -0.03 % (-0.03 to
+    +0.74 %); t_n with the tips excluded 0.825 / 0.567 % (0.83-1.90 / 0.39-0.73 %). Bounds: tips
+    included < 6 % (the plain average, >= 9.8 % on every level, fails it: asserted), t_n within
+    (0.4, 1.6) sigma_n in every cell, the slip error at most the plain average's and <= 1 % at 80,
+    the force and the tips-excluded error as for the plain average."""
+    _, sn = compression_traction()
+    for plain, tip in zip(default_40_80, tip_width_40_80):
+        assert tip["converged"] and tip["fracture_cells"] == plain["fracture_cells"]
+        assert plain["traction_error_tips"] > 0.09 and tip["traction_error_tips"] < 0.06
+        ratio = tip["traction"][:, 1] / sn
+        assert ratio.min() > 0.4 and ratio.max() < 1.6
+        assert tip["error"] <= plain["error"] and abs(tip["force_error"]) < 0.012
+    assert tip_width_40_80[1]["error"] <= 0.01
+    assert tip_width_40_80[0]["traction_error"] < 0.02 and tip_width_40_80[1]["traction_error"] < 0.01
+    assert default_40_80[1]["traction"][:, 1].max() >= 0.0  # the plain average's open tip cell
 
 
 def test_default_tip_refinement_meets_one_percent_at_80_fracture_cells(default_40_80):

@@ -97,3 +97,35 @@ def test_region_split_of_the_fracture_error():
     assert e["regular"] == 0.0 and e["singular"] > 0
     assert np.hypot(e["singular"], e["regular"]) == pytest.approx(fracture_error(cf, ff, vc, vf), rel=1e-12)
     assert e["singular"] == pytest.approx(np.sqrt(6 * 0.5 * 0.01 / 12.0), rel=1e-12)
+
+
+def _fracture_error_module():
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).parents[1] / "benchmarks" / "fracture_error.py"
+    spec = importlib.util.spec_from_file_location("fracture_error_benchmark", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    return mod
+
+
+def test_branch_profiles_classify_the_branches_of_a_T():
+    """A fracture ending on another (a T) and three tips, unit cells: the two through branches,
+    the ending branch and the tips' branches each get their first cells' t_n / median |t_n| in
+    order from the point; a branch stops at the next singular point."""
+    fe = _fracture_error_module()
+    through = [[x, 5.0, x + 1.0, 5.0] for x in range(10)]  # (0, 5) - (10, 5)
+    ending = [[5.0, 5.0 + y, 5.0, 6.0 + y] for y in range(4)]  # (5, 5) - (5, 9)
+    seg = np.array(through + ending)
+    tn = -np.ones(seg.shape[0])
+    tn[4], tn[5] = -3.0, -2.0  # the through cells next to the T, left and right
+    tn[10], tn[11] = 0.0, -0.5  # the ending fracture's first two cells from the T (open, low)
+    prof = fe.branch_profiles({"segments": seg, "traction_n": tn, "box": np.array([-1.0, -1.0, 11.0, 11.0])},
+                              cells=6)
+    assert [prof[k].shape[0] for k in fe.BRANCH_KINDS] == [3, 1, 2, 0]
+    np.testing.assert_allclose(sorted(prof["T_through"][:, 0]), [2.0, 3.0])
+    np.testing.assert_allclose(prof["T_through"][:, 1:5], 1.0)  # 5 cells to each tip
+    np.testing.assert_allclose(prof["T_end"][0, :4], [0.0, 0.5, 1.0, 1.0])
+    assert np.isnan(prof["T_end"][0, 4:]).all()  # the ending fracture has 4 cells: then its tip
+    assert sorted(np.sum(np.isfinite(prof["tip"]), axis=1)) == [4, 5, 5]  # each stops at the T

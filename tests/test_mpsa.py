@@ -12,7 +12,7 @@ import sympy as sp
 from manufactured_mech import X, Y, cell_integral, face_traction, manufactured, rates, refine_uniform, rel_l2
 from refstate_dfm.discretization.errors import BoundaryConditionError, DiscretizationError
 from refstate_dfm.discretization.mechanics_bc import VectorBC, normal_tangent_basis
-from refstate_dfm.discretization.mpsa import mpsa, stress_recovery_matrix
+from refstate_dfm.discretization.mpsa import TIP_WIDTH, mpsa, stress_recovery_matrix
 from refstate_dfm.discretization.stiffness import Stiffness, isotropic_stiffness
 from refstate_dfm.grids.grid import Grid
 from refstate_dfm.grids.structured import rectangle_triangles
@@ -485,3 +485,93 @@ def test_accepts_duck_typed_bc_and_topology_reuse():
     assert abs(a.stress - b.stress).max() == 0 and abs(a.bound_stress - b.bound_stress).max() == 0
     with pytest.raises(DiscretizationError, match="another grid"):
         mpsa(g, st, mine, topology=SubcellTopology(skewed_grid(seed=13)))
+
+
+def _split_lattice(name):
+    from lattice import NETWORKS, lattice_mesh
+    from refstate_dfm.grids.mdgrid import build_mdgrid
+
+    md = build_mdgrid(lattice_mesh(NETWORKS[name]), (0.0, 0.0, 1.0, 1.0))
+    g = md.matrix
+    wall = np.zeros(g.num_faces, bool)
+    wall[md.interface.matrix_face] = True
+    left = g.boundary_faces & ~wall & (g.face_centers[:, 0] < 1e-9)
+    bc = VectorBC.from_faces(g, dirichlet=wall | left, neumann=g.boundary_faces & ~wall & ~left)
+    return md, g, bc
+
+
+@pytest.mark.parametrize("name,count", [("single", 2), ("inclined", 2), ("T", 3), ("X", 4), ("touching", 1),
+                                        ("crossing", 0), ("single_element", 2)])
+def test_crack_tip_fans_are_the_fracture_tips(name, count):
+    """The regions that get the angular average (module docstring, "Crack tips") are exactly the
+    matrix nodes of the fracture tips inside the domain, not the intersections, the ends on the
+    boundary or the nodes along the walls; the direction ahead of each tip is the tip cell's
+    tangent pointing out of the fracture. (The split-grid exactness test above then covers the
+    angular average on these networks.)"""
+    from refstate_dfm.discretization.mpsa import crack_tip_directions
+    from refstate_dfm.discretization.subcell import SubcellTopology
+
+    md, g, _ = _split_lattice(name)
+    topo = SubcellTopology(g)
+    found = {}
+    for batch in topo.batches:
+        d = crack_tip_directions(g, topo, batch)
+        for k in np.flatnonzero(np.isfinite(d[:, 0])):
+            found[int(batch.nodes[k])] = d[k]
+    fr = md.fracture
+    expect = {}
+    for node, cell, end in fr.tips:
+        (mnode,) = np.flatnonzero(md.node_parent == fr.mesh_node[node])  # a tip node is not split
+        other = fr.nodes[fr.cell_nodes[cell, 1 - end]]
+        d = fr.nodes[node] - other
+        expect[int(mnode)] = d / np.linalg.norm(d)
+    assert len(expect) == count and sorted(found) == sorted(expect)
+    for k, d in expect.items():
+        np.testing.assert_allclose(found[k], d, atol=1e-12)
+
+
+def test_tip_width_limits_and_locality():
+    """A very wide angular window is the plain region average (tip_width=None) to round-off; the
+    default width changes only the tractions of faces at the tip nodes; a bad width is refused."""
+    md, g, bc = _split_lattice("single")
+    st = isotropic_stiffness(MU, LAM, g.num_cells)
+    plain = mpsa(g, st, bc, tip_width=None)
+    wide = mpsa(g, st, bc, tip_width=1e8)
+    tip = mpsa(g, st, bc, tip_width=TIP_WIDTH)
+    for a, b in ((plain.stress, wide.stress), (plain.bound_stress, wide.bound_stress)):
+        assert abs(a - b).max() < 1e-12 * abs(a).max()
+    fr = md.fracture
+    tip_nodes = np.flatnonzero(np.isin(md.node_parent, fr.mesh_node[fr.tips[:, 0]]))
+    near = np.any(np.isin(g.face_nodes, tip_nodes), axis=1)
+    diff = abs(tip.stress - plain.stress).max(axis=1).toarray().ravel().reshape(-1, 2).max(axis=1)
+    assert diff[near].max() > 1e-3 * abs(plain.stress).max() and diff[~near].max() == 0.0
+    for bad in (0.0, -1.0, float("nan")):
+        with pytest.raises(DiscretizationError, match="tip_width"):
+            mpsa(g, st, bc, tip_width=bad)
+
+
+@pytest.mark.parametrize("flow", [False, True])
+def test_scene_tip_width_reaches_the_model_mechanics(flow):
+    """``[solver] tip_width`` sets the crack-tip average of the model's mechanics discretization,
+    the plain MPSA (no flow) and the Biot one (flow on) alike; 0 (the default) is the plain
+    average, and a negative width is refused naming the key."""
+    from pathlib import Path
+
+    from refstate_dfm.errors import InputError
+    from refstate_dfm.model import build
+    from refstate_dfm.scene import load_scene
+
+    scene = load_scene(Path(__file__).parents[1] / "examples" / "scenes" / "single_fracture.toml")
+    scene = scene.replace(**{"effects.flow": flow, "mesh.h_fracture": 1.0})
+    assert scene.solver.tip_width == 0.0
+    plain, tip = build(scene, quiet=True), build(scene.replace(**{"solver.tip_width": TIP_WIDTH}), quiet=True)
+    assert ("biot" in tip.operators) == flow
+    a, b = plain.operators["mechanics"].disc.stress, tip.operators["mechanics"].disc.stress
+    g, mdg = plain.mdg.matrix, plain.mdg
+    tip_nodes = np.flatnonzero(np.isin(mdg.node_parent, mdg.fracture.mesh_node[mdg.fracture.tips[:, 0]]))
+    assert tip_nodes.size == 2
+    diff = abs(a - b).max(axis=1).toarray().ravel().reshape(-1, 2).max(axis=1)
+    near = np.any(np.isin(g.face_nodes, tip_nodes), axis=1)
+    assert diff[near].max() > 1e-3 * abs(a).max() and diff[~near].max() == 0.0
+    with pytest.raises(InputError, match="tip_width"):
+        scene.replace(**{"solver.tip_width": -1.0})

@@ -656,6 +656,11 @@ class Solver:
     characteristic_traction: float = _spec(1.0e6, _number(gt=0), "Pa")
     contact_constant_scale: float = _spec(1.0, _number(gt=0), "-")
     discretization: str = _spec("mpfa", _choice("mpfa", "tpfa"))
+    #: MPSA at crack tips: the angular width (rad) of the weak symmetry's region average in a tip's
+    #: open fan (discretization.mpsa, "Crack tips"); 0: the plain region average. 2 (TIP_WIDTH):
+    #: the sliding compression crack's tips-included traction error 3-4x lower, Sneddon's opening
+    #: error 4x higher at a/h = 40 (docs/mechanics_discretization.md §3)
+    tip_width: float = _spec(0.0, _number(ge=0), "rad")
     tangential_form: str = _spec("return_map", _choice("return_map", "complementarity"))
     line_search: bool = _spec(True, _boolean)  # Armijo backtracking in Newton
     freeze_after: int = _spec(3, _integer(ge=0))  # state-cycling guard: freeze after k changes (0 off)

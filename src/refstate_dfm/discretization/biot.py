@@ -99,13 +99,14 @@ class BiotDiscretization:
 
 
 def biot(grid: Grid, stiffness, alpha, bc, *, eta: float = 1.0 / 3.0,
-         topology=None) -> BiotDiscretization:
+         topology=None, tip_width: float | None = None) -> BiotDiscretization:
     """MPSA-W mechanics and Biot coupling from one set of local solves.
 
     ``alpha``: Biot coefficient, scalar or (Nc,); ``stiffness`` and ``bc`` as in
-    :func:`refstate_dfm.discretization.mpsa.mpsa` (also ``eta`` and ``topology``).
+    :func:`refstate_dfm.discretization.mpsa.mpsa` (also ``eta``, ``topology`` and ``tip_width``).
     """
-    mech, parts = discretize_mpsa_biot(grid, stiffness, bc, alpha=alpha, eta=eta, topology=topology)
+    mech, parts = discretize_mpsa_biot(grid, stiffness, bc, alpha=alpha, eta=eta, topology=topology,
+                                       tip_width=tip_width)
     a = np.broadcast_to(np.asarray(alpha, dtype=float), (grid.num_cells,)).copy()
     a.setflags(write=False)
     return BiotDiscretization(mechanics=mech, div_u=parts.div_u, bound_div_u=parts.bound_div_u,

@@ -26,6 +26,19 @@ the volume-weighted region average ``Gbar``, so the subface traction is
 ``n . (Cs_K : G_K + Ca_K : Gbar)``. All regions of equal shape are assembled as stacked
 arrays, row-scaled and solved with one batched ``numpy.linalg.solve`` call per chunk.
 
+Crack tips (optional, ``tip_width``): at a node where a split fracture ends inside the domain,
+the region's fan is open at a slit (its two boundary subfaces are the fracture's two walls, on
+coincident faces). With ``tip_width`` set, each subcell ``i`` there sees its own average
+``Gbar_i = sum_k w_ik G_k`` with the weights ``w_ik ~ |K_k| exp(-((theta_i - theta_k) /
+tip_width)^2)``, ``theta`` the angle of the cell centre around the tip from the direction ahead
+of it (the slit at +-pi), so the two walls' gradients, discontinuous across the crack, are not
+averaged together while the cells ahead of the tip still are (exact for linear displacement like
+the plain average). A trade-off, measured (docs/mechanics_discretization.md §3): on the sliding
+compression crack the contact traction with the tips included improves 3-4x (10.9 % -> 3.75 %
+at 80 fracture cells) and the slip error slightly (0.79 % -> 0.77 %), but Sneddon's opening
+(mode I) gets worse (1.1e-3 -> 5.0e-3 at a/h = 40), so the default is the plain average
+(``tip_width = None``).
+
 The same local solves give the Biot operators (:mod:`refstate_dfm.discretization.biot`):
 pressure enters the right-hand sides through jumps of ``alpha p`` across subfaces.
 """
@@ -50,6 +63,11 @@ CHUNK = 16384
 #: Condition number (of the row-scaled local matrix) above which a region's Neumann rows drop
 #: the region-averaged Ca part (see ``_Context.process``).
 COND_LIMIT = 1e10
+#: The suggested angular width (rad) of the region average in a crack tip's open fan (module
+#: docstring), where it is used (``tip_width``; off by default): the compression crack's
+#: tips-included t_n error at 80 fracture cells is 6.6 / 3.7 / 3.8 / 5.0 / 6.6 / 9.0 % at widths
+#: 0.5 / 1.5 / 2 / 3 / 4 / 6 (10.9 % without), its slip error lowest (0.75-0.77 %) at 2-4.
+TIP_WIDTH = 2.0
 
 
 @dataclass(frozen=True, eq=False)
@@ -148,7 +166,8 @@ def _as_stiffness(stiffness, num_cells: int) -> Stiffness:
 
 
 def mpsa(grid: Grid, stiffness, bc, *, eta: float = 1.0 / 3.0,
-         topology: SubcellTopology | None = None) -> MechanicsDiscretization:
+         topology: SubcellTopology | None = None,
+         tip_width: float | None = None) -> MechanicsDiscretization:
     """MPSA-W discretization of linear elasticity on ``grid``; see the module docstring.
 
     ``stiffness``: :class:`~refstate_dfm.discretization.stiffness.Stiffness` (e.g. from
@@ -156,14 +175,17 @@ def mpsa(grid: Grid, stiffness, bc, *, eta: float = 1.0 / 3.0,
     ``bc``: :class:`~refstate_dfm.discretization.mechanics_bc.VectorBC` (only its types and
     basis are used; the data enters through ``bound_*`` matrices). ``eta``: continuity-point
     parameter of interior subfaces; ``topology``: a :class:`SubcellTopology` of ``grid`` to reuse
-    (e.g. the one MPFA used; its ``eta`` is then used).
+    (e.g. the one MPFA used; its ``eta`` is then used); ``tip_width``: the angular width (rad) of
+    the region average at crack tips (module docstring; None, the default: the plain average;
+    :data:`TIP_WIDTH` is the measured choice).
     """
-    mech, _ = discretize_mpsa_biot(grid, stiffness, bc, alpha=None, eta=eta, topology=topology)
+    mech, _ = discretize_mpsa_biot(grid, stiffness, bc, alpha=None, eta=eta, topology=topology,
+                                   tip_width=tip_width)
     return mech
 
 
 def discretize_mpsa_biot(grid: Grid, stiffness, bc, *, alpha=None, eta: float = 1.0 / 3.0,
-                         topology: SubcellTopology | None = None):
+                         topology: SubcellTopology | None = None, tip_width: float | None = None):
     """Both MPSA and (if ``alpha`` is given) the Biot operators from one set of local solves.
 
     Returns ``(MechanicsDiscretization, _BiotParts | None)``; use :func:`mpsa` or
@@ -183,12 +205,39 @@ def discretize_mpsa_biot(grid: Grid, stiffness, bc, *, alpha=None, eta: float = 
     topo = topology if topology is not None else SubcellTopology(grid, eta=eta)
     if topo.grid is not grid:
         raise DiscretizationError("the subcell topology belongs to another grid")
+    if tip_width is not None and not (float(tip_width) > 0 and np.isfinite(tip_width)):
+        raise DiscretizationError(f"tip_width must be a positive angle (rad) or None, got {tip_width}")
     cs, ca = stiff.split()
     ctx = _Context(grid, topo, cs, ca, dmask, nmask, basis, alpha, biot)
     for batch in topo.batches:
-        for start in range(0, batch.size, CHUNK):
-            ctx.process(batch, slice(start, min(start + CHUNK, batch.size)))
+        ahead = crack_tip_directions(grid, topo, batch) if tip_width is not None else None
+        tips = np.flatnonzero(np.isfinite(ahead[:, 0])) if ahead is not None else np.zeros(0, dtype=np.int64)
+        plain = np.setdiff1d(np.arange(batch.size), tips)
+        for start in range(0, plain.size, CHUNK):
+            ctx.process(batch, plain[start:start + CHUNK])
+        for start in range(0, tips.size, CHUNK):
+            sel = tips[start:start + CHUNK]
+            ctx.process(batch, sel, ahead=ahead[sel], width=float(tip_width))
     return ctx.finish()
+
+
+def crack_tip_directions(grid: Grid, topo: SubcellTopology, batch) -> np.ndarray:
+    """(G, 2): for each region of ``batch`` whose fan is open at a slit (exactly two boundary
+    subfaces, on distinct faces with the same centre: the two walls of a fracture ending at the
+    node), the unit vector from the walls' centre to the node (ahead of the tip); NaN elsewhere."""
+    out = np.full((batch.size, 2), np.nan)
+    bnd = batch.incidence[:, :, 1] < 0
+    if batch.size == 0 or not np.all(bnd.sum(axis=1) == 2):
+        return out
+    jb = np.argsort(~bnd, axis=1, kind="stable")[:, :2]
+    faces = np.take_along_axis(topo.subface_face[batch.subfaces], jb, axis=1)  # (G, 2)
+    xf = grid.face_centers[faces]
+    d = grid.nodes[batch.nodes] - xf[:, 0]
+    dist = np.hypot(d[:, 0], d[:, 1])
+    gap = np.hypot(*(xf[:, 1] - xf[:, 0]).T)
+    slit = (faces[:, 0] != faces[:, 1]) & (gap <= 1e-9 * dist) & (dist > 0)
+    out[slit] = d[slit] / dist[slit, None]
+    return out
 
 
 # ---------------------------------------------------------------------- internals
@@ -294,7 +343,25 @@ class _Context:
         self.ca_scale = np.where(scale > 0, scale / (scale.max() if scale.size else 1.0), 1.0)
 
     # ------------------------------------------------------------------
-    def process(self, batch, sel: slice) -> None:
+    def average_weights(self, cells: np.ndarray, nodes: np.ndarray, ahead: np.ndarray | None,
+                        width: float) -> np.ndarray:
+        """(G, m, nsc): the weights of the region average ``Gbar`` over the subcells, one row
+        (m = 1) or, at crack tips (``ahead``: the direction ahead of each tip), one row per
+        subcell (m = nsc), weighted by angle (module docstring). Each row sums to 1."""
+        # subcell volume x the cell's stiffness scale, so that in a region across a stiffness
+        # jump the rotation of soft cells does not load the stiff cells through their Ca (volume
+        # weights alone gave rigid-mode reactions of 4.6e3 x the load at contrast 1e8); in
+        # homogeneous rock these are the volume weights
+        wvol = self.grid.cell_volumes[cells] * self.ca_scale[cells]
+        if ahead is None:
+            return (wvol / wvol.sum(axis=1, keepdims=True))[:, None, :]
+        d = self.xc[cells] - self.grid.nodes[nodes][:, None, :]
+        left = np.column_stack([-ahead[:, 1], ahead[:, 0]])
+        theta = np.arctan2(np.einsum("gkj,gj->gk", d, left), np.einsum("gkj,gj->gk", d, ahead))
+        w = np.exp(-(((theta[:, :, None] - theta[:, None, :]) / width) ** 2)) * wvol[:, None, :]
+        return w / w.sum(axis=2, keepdims=True)
+
+    def process(self, batch, sel: np.ndarray, ahead: np.ndarray | None = None, width: float = TIP_WIDTH) -> None:
         subcells = batch.subcells[sel]
         subfaces = batch.subfaces[sel]
         inc = batch.incidence[sel]
@@ -350,16 +417,19 @@ class _Context:
         isd = self.dmask[faces] & bnd[..., None]
         isn = self.nmask[faces] & bnd[..., None]
         has_neu = bool(isn.any())
-        # Gbar weights: subcell volume x the cell's stiffness scale, so that in a region across a
-        # stiffness jump the rotation of soft cells does not load the stiff cells through their
-        # Ca (volume weights alone gave rigid-mode reactions of 4.6e3 x the load at contrast 1e8);
-        # in homogeneous rock these are the volume weights
-        wvol = self.grid.cell_volumes[cells] * self.ca_scale[cells]
-        wn = wvol / wvol.sum(axis=1, keepdims=True)
+        wavg = self.average_weights(cells, nodes, ahead, width)  # (G, m, nsc)
+        m = wavg.shape[1]
         nw = 2 * nsf
         ncol_u, ncol_b = 2 * nsc, 2 * nb
         ncol_p = nsc if self.biot else 0
         ncols = ncol_u + ncol_b + ncol_p
+
+        def through(K, Gb, side):
+            """``K : Gbar`` on every row (j, t): K (G, 2 nsf, 4), Gb (G, m, 4, cols), the average
+            of subface j's subcell ``side`` (the region's one average where m = 1)."""
+            if m == 1:
+                return K @ Gb[:, 0]
+            return (K.reshape(G, nsf, 2, 4) @ Gb[gi, side]).reshape(G, nw, -1)
 
         def side_operator(K, sub):
             """``K : G_sub`` as (w-part (G, nsf, 2, nsf, 2), u-part (G, nsf, 2, nsc, 2))."""
@@ -375,18 +445,23 @@ class _Context:
             Au[gi, ji, :, sub, :] = -(W[:, :, 0] + W[:, :, 1])
             return Aw, Au
 
-        # region-average gradient Gbar = sum_i wn_i G_i as (w-part (G, 4, 2nsf), u-part (G, 4, 2nsc))
+        # region-average gradients Gbar_i = sum_k wavg_ik G_k as (w-part (G, m, 4, 2nsf), u-part
+        # (G, m, 4, 2nsc))
         onehot = (sjm[..., None] == np.arange(nsf)).astype(float)  # (G, nsc, 2(m), nsf)
-        cw = np.einsum("gimb,gimj->gbj", wn[:, :, None, None] * r, onehot)  # (G, 2(b), nsf)
-        Gbw = np.zeros((G, 2, 2, nsf, 2))
-        Gbw[:, 0, :, :, 0] = cw
-        Gbw[:, 1, :, :, 1] = cw
-        Gbw = Gbw.reshape(G, 4, nw)
-        Gbu = np.zeros((G, 2, 2, nsc, 2))
-        cu = -np.swapaxes(wn[:, :, None] * rsum, 1, 2)  # (G, 2(b), nsc)
-        Gbu[:, 0, :, :, 0] = cu
-        Gbu[:, 1, :, :, 1] = cu
-        Gbu = Gbu.reshape(G, 4, ncol_u)
+        if m == 1:
+            cw = np.einsum("gimb,gimj->gbj", wavg[:, 0, :, None, None] * r, onehot)[:, None]
+        else:
+            rk = np.einsum("gkmb,gkmj->gkbj", r, onehot).reshape(G, nsc, 2 * nsf)
+            cw = (wavg @ rk).reshape(G, m, 2, nsf)  # (G, m, 2(b), nsf)
+        Gbw = np.zeros((G, m, 2, 2, nsf, 2))
+        Gbw[:, :, 0, :, :, 0] = cw
+        Gbw[:, :, 1, :, :, 1] = cw
+        Gbw = Gbw.reshape(G, m, 4, nw)
+        Gbu = np.zeros((G, m, 2, 2, nsc, 2))
+        cu = -wavg[:, :, None, :] * np.swapaxes(rsum, 1, 2)[:, None]  # (G, m, 2(b), nsc)
+        Gbu[:, :, 0, :, :, 0] = cu
+        Gbu[:, :, 1, :, :, 1] = cu
+        Gbu = Gbu.reshape(G, m, 4, ncol_u)
 
         NC0 = N @ self.cs[c0]  # side-0 traction per unit gradient
         A0w, A0u = side_operator(NC0, s0)  # traction n.Cs0 G0 on every subface
@@ -400,10 +475,16 @@ class _Context:
         A1w, A1u = side_operator(N @ self.cs[c1], s1)
         A -= A1w.reshape(G, nw, nw) * rowi
         Ru += A1u.reshape(G, nw, ncol_u) * rowi
-        if not self.ca_uniform:
+        # Ca parts of the interior rows, n.(Ca0 Gbar_s0 - Ca1 Gbar_s1): where both sides see
+        # the region's one average (m = 1) that is n.(Ca0 - Ca1) Gbar, zero in uniform Ca
+        if m == 1 and not self.ca_uniform:
             Kd = ((N @ (self.ca[c0] - self.ca[c1])).reshape(G, nw, 4)) * rowi
-            A += Kd @ Gbw
-            Ru -= Kd @ Gbu
+            A += through(Kd, Gbw, s0)
+            Ru -= through(Kd, Gbu, s0)
+        elif m > 1:
+            K0, K1 = (N @ self.ca[c0]).reshape(G, nw, 4) * rowi, (N @ self.ca[c1]).reshape(G, nw, 4) * rowi
+            A += through(K0, Gbw, s0) - through(K1, Gbw, s1)
+            Ru -= through(K0, Gbu, s0) - through(K1, Gbu, s1)
         if nb:
             EE = np.zeros((G, nsf, 2, nsf, 2))
             EE[gi, ji, :, ji, :] = E
@@ -414,8 +495,8 @@ class _Context:
             Ru -= rown * (EE @ A0u)
         if has_neu:
             Kn = rown * (EE @ NCa0)
-            An = A + Kn @ Gbw
-            Run = Ru - Kn @ Gbu
+            An = A + through(Kn, Gbw, s0)
+            Run = Ru - through(Kn, Gbu, s0)
             sc = np.abs(An).sum(axis=2, keepdims=True)
             ok = np.linalg.cond(An / np.where(sc > 0, sc, 1.0)) < COND_LIMIT
             if not ok.all():
@@ -469,10 +550,10 @@ class _Context:
         bf = np.take_along_axis(faces, jb, axis=1)
         colb = (2 * bf[:, :, None] + np.arange(2)).reshape(G, ncol_b)
         su, sb, sp = slice(0, ncol_u), slice(ncol_u, ncol_u + ncol_b), slice(ncol_u + ncol_b, ncols)
-        Gbar = Gbw @ X
-        Gbar[:, :, su] += Gbu
-        # subface traction from side 0: n.(Cs0 G0 + Ca0 Gbar) - alpha0 p0 n
-        T = A0w @ X + NCa0 @ Gbar
+        Gbar = Gbw @ X[:, None]  # (G, m, 4, ncols)
+        Gbar[..., su] += Gbu
+        # subface traction from side 0: n.(Cs0 G0 + Ca0 Gbar_s0) - alpha0 p0 n
+        T = A0w @ X + through(NCa0, Gbar, s0)
         T[:, :, su] += A0u
         T = T.reshape(G, nsf, 2, ncols)
         if self.biot:

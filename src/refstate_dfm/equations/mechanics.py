@@ -74,6 +74,13 @@ class MechanicsOperators:
         return 0 if self.rigid is None else self.rigid.shape[0]
 
 
+def tip_width(scene) -> float | None:
+    """The MPSA crack-tip width of ``scene`` (``[solver] tip_width``; None for 0, the plain
+    average), for every discretization of the model's mechanics (mechanics, Biot, thermal)."""
+    w = float(getattr(getattr(scene, "solver", None), "tip_width", 0.0) or 0.0)
+    return w if w > 0 else None
+
+
 def build_mechanics_operators(mdg: MixedDimensionalGrid, stiffness: Stiffness, bc: VectorBC,
                               disc: MechanicsDiscretization | None = None) -> MechanicsOperators:
     """MPSA on the split grid plus the interface operators; see the module docstring."""
@@ -314,7 +321,8 @@ class Mechanics(Effect):
         stiff = isotropic_stiffness(model.rock.shear_modulus, model.rock.lame_lambda, g.num_cells)
         model.config["stiffness"] = stiff
         disc = model.config.get("mechanics_discretization")  # a coupling may discretize it (Biot)
-        disc = disc(g, stiff, model.mech_loads.bc) if disc is not None else mpsa(g, stiff, model.mech_loads.bc)
+        disc = (disc(g, stiff, model.mech_loads.bc) if disc is not None
+                else mpsa(g, stiff, model.mech_loads.bc, tip_width=tip_width(model.scene)))
         if model.has_fractures and "contact" not in model.effects:
             reject_floating_blocks(mdg)  # traction-free fractures cannot hold a cut-out block
         self.attach(model, build_mechanics_operators(mdg, stiff, model.mech_loads.bc, disc=disc))

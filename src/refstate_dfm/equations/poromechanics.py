@@ -16,6 +16,7 @@ import numpy as np
 from ..constitutive.matrix import biot_modulus_inverse
 from ..discretization.biot import biot
 from .effects import Coupling, Evaluation, _register_builtin
+from .mechanics import tip_width
 
 
 class Poromechanics(Coupling):
@@ -29,7 +30,7 @@ class Poromechanics(Coupling):
         alpha = model.rock.biot_alpha  # per cell ([[rock.zones]])
 
         def discretize(g, stiffness, bc):
-            model.operators["biot"] = biot(g, stiffness, alpha, bc)
+            model.operators["biot"] = biot(g, stiffness, alpha, bc, tip_width=tip_width(model.scene))
             return model.operators["biot"].mechanics
 
         model.config["mechanics_discretization"] = discretize

@@ -30,6 +30,7 @@ import scipy.sparse as sps
 from ..constitutive.thermal import geotherm, thermal_porosity, thermal_stress, thermal_stress_coefficient
 from ..discretization.biot import biot
 from .effects import Coupling, Evaluation, _register_builtin
+from .mechanics import tip_width
 
 
 class ThermoMechanics(Coupling):
@@ -52,7 +53,7 @@ class ThermoMechanics(Coupling):
                 grad1, stab1 = b.grad_p @ unit, unit @ b.stabilization @ unit
                 cell1 = b.stress_cell_pressure @ unit
             else:
-                b1 = biot(g, stiffness, 1.0, bc)
+                b1 = biot(g, stiffness, 1.0, bc, tip_width=tip_width(model.scene))
                 grad1, stab1, cell1 = b1.grad_p, b1.stabilization, b1.stress_cell_pressure
             c = sps.diags(coef)
             model.operators["thermal_stress"] = {

@@ -60,6 +60,7 @@ from ..discretization.bc import ScalarBC
 from ..discretization.biot import biot
 from ..discretization.mechanics_bc import VectorBC
 from ..discretization.mpfa import mpfa
+from ..discretization.mpsa import mpsa
 from ..discretization.stiffness import isotropic_stiffness
 from ..discretization.tpfa import tpfa
 from ..equations.contact_mechanics import ContactMechanics, ContactParameters, default_contact_constant
@@ -128,13 +129,16 @@ CRACK_CASES = ("sneddon", "compression")
 
 def crack_setup(case: str, refinement: float, angle_deg: float = 0.0, offset=(0.0, 0.0), *,
                 tip_refinement: float | None = 1.0, size_at: Callable[[np.ndarray], np.ndarray] | None = None,
-                h_far_factor: float = 20.0, size_gradient: float | None = None, contact: bool = True) -> CrackSetup:
+                h_far_factor: float = 20.0, size_gradient: float | None = None, contact: bool = True,
+                tip_width: float | None = None) -> CrackSetup:
     """The one setup of the verification cracks (module docstring): ``case`` ``"sneddon"`` (the
     crack at ``angle_deg``, pressure p0 on its walls, friction 0.6) or ``"compression"`` (20 deg
     to the uniaxial load, friction tan 30 deg, no fluid; ``angle_deg`` ignored), centre ``offset``,
     h = a / ``refinement`` along the crack, ``h_far = h_far_factor * h``, the size gradient 2.5 h/a
     (``size_gradient`` None) or a fixed one; ``tip_refinement`` is the mesher's ratio (None: the
-    ``[mesh]`` default, 1: off) and ``size_at`` an extra size field (m) combined by min."""
+    ``[mesh]`` default, 1: off) and ``size_at`` an extra size field (m) combined by min;
+    ``tip_width``: MPSA's crack-tip average (:func:`~refstate_dfm.discretization.mpsa.mpsa`; None:
+    the plain average, the default)."""
     if case not in CRACK_CASES:
         raise ValueError(f"crack case {case!r} is not one of {CRACK_CASES}")
     t_start = time.perf_counter()
@@ -154,7 +158,8 @@ def crack_setup(case: str, refinement: float, angle_deg: float = 0.0, offset=(0.
     t_mesh = time.perf_counter()
     g, fr = mdg.matrix, mdg.fracture
     bc = mechanics_bc(mdg, {side: "fixed" for side in ("left", "right", "bottom", "top")})
-    ops = build_mechanics_operators(mdg, isotropic_stiffness(MU, LAM, g.num_cells), bc)
+    stiff = isotropic_stiffness(MU, LAM, g.num_cells)
+    ops = build_mechanics_operators(mdg, stiff, bc, disc=mpsa(g, stiff, bc, tip_width=tip_width))
     friction = COMPRESSION["friction"] if case == "compression" else 0.6
     cm = ContactMechanics(ops, ContactParameters(friction=friction, t_char=T_CHAR, contact=contact,
                                                  c=default_contact_constant(E, 2.0 * HALF_WIDTH, T_CHAR)))
@@ -170,11 +175,13 @@ def crack_setup(case: str, refinement: float, angle_deg: float = 0.0, offset=(0.
 
 
 def solve_crack(refinement: int, angle_deg: float = 0.0, offset=(0.0, 0.0), contact: bool = True,
-                newton: NewtonOptions = NewtonOptions()) -> dict:
+                newton: NewtonOptions = NewtonOptions(), tip_width: float | None = None) -> dict:
     """Mesh, discretize and solve one Sneddon crack (VERIFICATION 3a); the opening error,
-    diagnostics and the stage timings (``seconds``)."""
+    diagnostics and the stage timings (``seconds``); ``tip_width``: MPSA's crack-tip average
+    (None: off)."""
     t_start = time.perf_counter()
-    st = crack_setup("sneddon", refinement, angle_deg, offset, tip_refinement=1.0, contact=contact)
+    st = crack_setup("sneddon", refinement, angle_deg, offset, tip_refinement=1.0, contact=contact,
+                     tip_width=tip_width)
     mdg, ops, cm, s = st.mdg, st.ops, st.cm, st.s
     g, fr = mdg.matrix, mdg.fracture
     cm.assemble, t_asm = _timed(cm.assemble)  # every residual/Jacobian evaluation of the Newton solve
@@ -225,17 +232,18 @@ def crack_level(refinement: int, angle_deg: float = 0.0, offsets=OFFSETS, **kwar
 # ------------------------------------------------------------------ inclined crack under compression
 def solve_compression_crack(refinement: float, offset=(0.0, 0.0), *, tip_refinement: float | None = None,
                             h_far_factor: float = 20.0, size_gradient: float | None = None,
-                            newton: NewtonOptions = NewtonOptions()) -> dict:
+                            newton: NewtonOptions = NewtonOptions(), tip_width: float | None = None) -> dict:
     """Mesh, discretize and solve the inclined crack under compression (module docstring,
     :func:`crack_setup`) with ``refinement`` = a/h; slip and normal-traction errors (tips excluded
     / included; module docstring), the effective crack length ``a_eff``
     (:func:`effective_half_length`), the contact ``traction`` (Nfc, 2: t_t, t_n in Pa),
     diagnostics, stage timings.
     ``tip_refinement``: the mesher's ratio (None: the ``[mesh]`` default); ``size_gradient``:
-    None for 2.5 h/a (every mesh size scales with h), a number for a fixed gradient."""
+    None for 2.5 h/a (every mesh size scales with h), a number for a fixed gradient; ``tip_width``:
+    MPSA's crack-tip average (None: off)."""
     t_start = time.perf_counter()
     st = crack_setup("compression", refinement, offset=offset, tip_refinement=tip_refinement,
-                     h_far_factor=h_far_factor, size_gradient=size_gradient)
+                     h_far_factor=h_far_factor, size_gradient=size_gradient, tip_width=tip_width)
     mdg, ops, cm, s = st.mdg, st.ops, st.cm, st.s
     g, fr = mdg.matrix, mdg.fracture
     cm.assemble, t_asm = _timed(cm.assemble)
