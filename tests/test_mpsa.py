@@ -443,9 +443,11 @@ def test_missing_or_bad_boundary_conditions_rejected():
         mpsa(g, st, None)
 
 
+@pytest.mark.parametrize("tip_width", [None, TIP_WIDTH])
 @pytest.mark.parametrize("name", ["single", "inclined", "T", "X", "touching"])
-def test_split_grid_walls_as_dirichlet_linear_exact(name):
-    """Fracture walls are Dirichlet faces with the interface data; linear u stays exact."""
+def test_split_grid_walls_as_dirichlet_linear_exact(name, tip_width):
+    """Fracture walls are Dirichlet faces with the interface data; linear u stays exact, with the
+    plain region average and with the crack-tip average (``tip_width``) in the tips' fans."""
     from lattice import NETWORKS, lattice_mesh
     from refstate_dfm.grids.mdgrid import build_mdgrid
 
@@ -459,12 +461,13 @@ def test_split_grid_walls_as_dirichlet_linear_exact(name):
     bc = VectorBC.from_faces(g, dirichlet=wall | left, neumann=outer & ~left)
     uex, sig = linear_field(GRADS["general"])
     vec, force, disp = bc_data(g, bc, uex, sig)
-    d = mpsa(g, isotropic_stiffness(MU, LAM, g.num_cells), bc)
+    d = mpsa(g, isotropic_stiffness(MU, LAM, g.num_cells), bc, tip_width=tip_width)
     u = solve_elasticity(g, d, vec)
     T = d.traction(u, vec).reshape(-1, 2)
     eu = np.abs(u.reshape(-1, 2) - uex(g.cell_centers)).max()
     et = np.abs(T - force).max() / np.abs(force).max()
-    print(f"\n[split grid {name}] max err u {eu:.2e}, traction {et:.2e} (incl. {wall.sum()} wall faces)")
+    print(f"\n[split grid {name}, tip_width {tip_width}] max err u {eu:.2e}, traction {et:.2e} "
+          f"(incl. {wall.sum()} wall faces)")
     assert eu < 1e-12 and et < 1e-12
 
 
