@@ -5,7 +5,8 @@ grading ("graded", ``--ratio``), errors split by region, against one reference (
 graded by ``--reference-ratio``).
 
     python benchmarks/fracture_error.py [--cache DIR] [--levels 2 1 0.5] [--refined 2 1]
-        [--ratio 0.05] [--reference 0.25] [--reference-ratio 1] [--docs]
+        [--ratio 0.05] [--reference 0.25] [--reference-ratio 1] [--exclude D] [--window W]
+        [--cached-only] [--docs]
 
 Every run is a subprocess of the accuracy study (``refstate_dfm.studies.accuracy``, cached by
 key, the default forward run with its fixed, distributed injection source). Errors: relative L2
@@ -97,6 +98,30 @@ def prolonged_errors(run: dict, ref: dict, exclude: float | None = None) -> dict
                 out[f"perr_{q}{suffix}"] = diff / norm if norm > 0 else np.nan
     if exclude is not None:
         out["perr_far_fraction"] = float(np.sum(w[masks["_far"]]) / np.sum(w))
+    return out
+
+
+def window_errors(run: dict, ref: dict, window: float) -> dict[str, float]:
+    """Relative errors of the fracture fields integrated over fixed windows: the squares of side
+    ``window`` (m) of a grid from the box corner, each window's integral over the reference's
+    fracture cells in it (the run's field prolonged as in :func:`prolonged_errors`), then the
+    relative L2 error over the windows, ``werr_{q}``. A weak measure: finite for fields the L2
+    norm cannot hold (a traction growing like r^-1/2 towards an intersection), and the force per
+    window is what a coarse cell can get right."""
+    ff = FractureMesh(ref["segments"])
+    owner, _ = nearest_segment(run["segments"], ff.centers)
+    w = ff.lengths
+    box = np.asarray(ref["box"], dtype=float)
+    ij = np.floor((ff.centers - box[:2]) / window).astype(np.int64)
+    _, win = np.unique(ij, axis=0, return_inverse=True)
+    win = win.ravel()
+    out = {}
+    for q in PROLONGED:
+        if q in run and q in ref:
+            fr = np.bincount(win, weights=w * ref[q])
+            fc = np.bincount(win, weights=w * run[q][owner])
+            norm = float(np.sqrt(np.sum(fr**2)))
+            out[f"werr_{q}"] = float(np.sqrt(np.sum((fc - fr) ** 2))) / norm if norm > 0 else np.nan
     return out
 
 
@@ -207,7 +232,8 @@ def extremes_table(rows: list[dict]) -> str:
     return "\n".join(out)
 
 
-def rows_of(records, cache: Path, exclude: float | None = None) -> tuple[list[dict], dict]:
+def rows_of(records, cache: Path, exclude: float | None = None,
+            window: float | None = None) -> tuple[list[dict], dict]:
     ref_rec = next(r for r in records if r.config.group == "reference")
     ref = dict(np.load(cache / f"{ref_rec.key}.npz"))
     memo: dict = {}
@@ -226,6 +252,8 @@ def rows_of(records, cache: Path, exclude: float | None = None) -> tuple[list[di
             for k, v in scene_errors(run, ref, memo).items():
                 row[f"err_{k}"] = v
             row.update(prolonged_errors(run, ref, exclude))
+            if window is not None:
+                row.update(window_errors(run, ref, window))
         rows.append(row)
     return rows, {"reference": ref, **arrays}
 
@@ -247,14 +275,15 @@ def md_table(rows: list[dict]) -> str:
     return "\n".join(out)
 
 
-def prolonged_table(rows: list[dict], suffix: str = "") -> str:
-    """The errors of :func:`prolonged_errors` (``suffix`` "_far": away from the singular points)."""
+def prolonged_table(rows: list[dict], suffix: str = "", prefix: str = "perr") -> str:
+    """The errors of :func:`prolonged_errors` (``suffix`` "_far": away from the singular points;
+    ``prefix`` "werr": :func:`window_errors`)."""
     head = ["run", "cells", "wall (s)"] + [QUANTITY_NAMES[q] for q in PROLONGED]
     out = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for r in rows:
-        if r["group"] != "reference" and f"perr_traction_n{suffix}" in r:
+        if r["group"] != "reference" and f"{prefix}_traction_n{suffix}" in r:
             out.append("| " + " | ".join([r["label"], str(r["cells"]), f"{r['t_total']:.0f}"]
-                                         + [f"{r.get(f'perr_{q}{suffix}', float('nan')):.3g}" for q in PROLONGED])
+                                         + [f"{r.get(f'{prefix}_{q}{suffix}', float('nan')):.3g}" for q in PROLONGED])
                        + " |")
     return "\n".join(out)
 
@@ -368,6 +397,8 @@ def main(argv: list[str] | None = None) -> int:
                    help="tip and intersection refinement of the reference (1: ungraded, the default)")
     p.add_argument("--exclude", type=float, default=None,
                    help="also the errors on the reference's cells farther than this (m) from tips and intersections")
+    p.add_argument("--window", type=float, default=None,
+                   help="also the errors of the fields integrated over square windows of this side (m)")
     p.add_argument("--cached-only", action="store_true", help="run nothing; tables from the cached runs")
     p.add_argument("--docs", action="store_true")
     p.add_argument("--out", default="fracture_error_study")
@@ -376,7 +407,7 @@ def main(argv: list[str] | None = None) -> int:
     cache = Path(args.cache)
     pl = plan(scene, args.levels, args.refined, args.ratio, args.reference, args.reference_ratio)
     records = run_study(pl, cache, cached_only=args.cached_only)
-    rows, arrays = rows_of(records, cache, args.exclude)
+    rows, arrays = rows_of(records, cache, args.exclude, args.window)
     data = Path("docs/data/accuracy") if args.docs else Path(args.out)
     figs = Path("docs/figures/accuracy") if args.docs else Path(args.out)
     meta = {"machine": machine_description(), "forward": pl.forward, "reference": pl.reference.label}
@@ -401,6 +432,11 @@ def main(argv: list[str] | None = None) -> int:
                   f"intersection ({100 * far:.0f} % of the fracture length; one set of cells for all runs):\n\n"
                   + prolonged_table(rows, "_far") + "\n\nand at equal wall time against the uniform ladder:\n\n"
                   + equal_time(rows, region="far", prefix="perr", quantities=PROLONGED))
+    if args.window is not None:
+        table += (f"\n\nThe fields integrated over {_fmt(args.window)} m square windows (`window_errors`; the "
+                  "force per window for t_n):\n\n" + prolonged_table(rows, prefix="werr")
+                  + "\n\nand at equal wall time against the uniform ladder:\n\n"
+                  + equal_time(rows, prefix="werr", quantities=PROLONGED))
     print(table)
     print(json.dumps({"figure": str(fig)}))
     if args.docs:

@@ -129,3 +129,28 @@ def test_branch_profiles_classify_the_branches_of_a_T():
     np.testing.assert_allclose(prof["T_end"][0, :4], [0.0, 0.5, 1.0, 1.0])
     assert np.isnan(prof["T_end"][0, 4:]).all()  # the ending fracture has 4 cells: then its tip
     assert sorted(np.sum(np.isfinite(prof["tip"]), axis=1)) == [4, 5, 5]  # each stops at the T
+
+
+def test_window_errors_integrate_over_fixed_windows():
+    """window_errors: the reference's cells grouped by square windows, the prolonged run's field
+    integrated per window; equal fields and a coarse run with the reference's cell averages give
+    0, a field off by a constant factor gives that factor minus 1, and an error that changes sign
+    within a window cancels there (what the L2 norm of the cells counts in full)."""
+    fe = _fracture_error_module()
+    ref_seg = np.array([[x, 1.0, x + 0.5, 1.0] for x in np.arange(0.0, 8.0, 0.5)])  # 16 cells of 0.5 m
+    run_seg = np.array([[x, 1.0, x + 1.0, 1.0] for x in np.arange(0.0, 8.0, 1.0)])  # 8 cells of 1 m
+    box = np.array([0.0, 0.0, 8.0, 2.0])
+    ref = {"segments": ref_seg, "box": box, "traction_n": -np.linspace(1.0, 2.0, 16)}
+    exact = -0.5 * (ref["traction_n"][0::2] + ref["traction_n"][1::2])  # the run's cells' averages
+    same = {"segments": run_seg, "traction_n": -exact}
+    # a coarse run that carries the reference's averages over its cells has the same force per
+    # window (its piecewise-constant field is not the reference's cell by cell)
+    assert fe.window_errors(same, ref, 4.0)["werr_traction_n"] < 1e-12
+    assert fe.prolonged_errors(same, ref)["perr_traction_n"] > 0.01
+    flat = {"segments": ref_seg, "traction_n": ref["traction_n"]}
+    assert fe.window_errors(flat, ref, 4.0)["werr_traction_n"] == 0.0
+    scaled = {"segments": ref_seg, "traction_n": 1.1 * ref["traction_n"]}
+    assert fe.window_errors(scaled, ref, 2.0)["werr_traction_n"] == pytest.approx(0.1, rel=1e-12)
+    wiggle = {"segments": ref_seg, "traction_n": ref["traction_n"] + 0.3 * (-1.0) ** np.arange(16)}
+    assert fe.window_errors(wiggle, ref, 4.0)["werr_traction_n"] < 1e-12
+    assert fe.prolonged_errors(wiggle, ref)["perr_traction_n"] > 0.1
