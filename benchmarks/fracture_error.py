@@ -37,6 +37,7 @@ from refstate_dfm.studies.accuracy import (
     StudyPlan,
     _fmt,
     default_forward,
+    end_nodes,
     fracture_pointwise,
     machine_description,
     nearest_segment,
@@ -72,6 +73,12 @@ def plan(scene, levels, refined, ratio, reference, reference_ratio: float = 1.0)
 PROLONGED = ("traction_n", "traction_t", "aperture", "pressure")
 
 
+def _prolongation(run: dict, ref: dict) -> tuple[FractureMesh, np.ndarray]:
+    """The reference's fracture cells and, for each, the run's cell nearest its midpoint."""
+    ff = FractureMesh(ref["segments"])
+    return ff, nearest_segment(run["segments"], ff.centers)[0]
+
+
 def prolonged_errors(run: dict, ref: dict, exclude: float | None = None) -> dict[str, float]:
     """Relative L2 errors on the *reference's* fracture cells: each reference cell takes the value
     of the run's cell nearest its midpoint (the run's piecewise-constant field prolonged), so
@@ -82,8 +89,7 @@ def prolonged_errors(run: dict, ref: dict, exclude: float | None = None) -> dict
     cells for all runs, the Salt Cove analogue of the verification cracks' "tips excluded")."""
     from scipy.spatial import cKDTree
 
-    ff = FractureMesh(ref["segments"])
-    owner, _ = nearest_segment(run["segments"], ff.centers)
+    ff, owner = _prolongation(run, ref)
     w = ff.lengths
     masks = {"": np.ones(w.size, dtype=bool)}
     if exclude is not None:
@@ -108,8 +114,7 @@ def window_errors(run: dict, ref: dict, window: float) -> dict[str, float]:
     relative L2 error over the windows, ``werr_{q}``. A weak measure: finite for fields the L2
     norm cannot hold (a traction growing like r^-1/2 towards an intersection), and the force per
     window is what a coarse cell can get right."""
-    ff = FractureMesh(ref["segments"])
-    owner, _ = nearest_segment(run["segments"], ff.centers)
+    ff, owner = _prolongation(run, ref)
     w = ff.lengths
     box = np.asarray(ref["box"], dtype=float)
     ij = np.floor((ff.centers - box[:2]) / window).astype(np.int64)
@@ -155,27 +160,17 @@ def branch_profiles(run: dict, cells: int = 6) -> dict[str, np.ndarray]:
     fracture cells of every branch leaving a singular point, rows = branches (NaN past a branch's
     end), by kind: ``tip``; ``T_end``, the fracture that ends at a T; ``T_through``, the two
     branches of the fracture it ends on (the pair of the three closest to opposite); ``X``."""
-    seg, tn, box = run["segments"], run["traction_n"], run["box"]
-    n = seg.shape[0]
-    ends = np.concatenate([seg[:, :2], seg[:, 2:]])
-    scale = max(float(np.ptp(ends)), 1.0)
-    _, first, inv, deg = np.unique(np.round(ends / (1e-9 * scale)).astype(np.int64), axis=0,
-                                   return_index=True, return_inverse=True, return_counts=True)
-    inv = inv.ravel()
-    a, b = inv[:n], inv[n:]
-    incident = [[] for _ in range(deg.size)]
-    for c in range(n):
+    seg, tn = run["segments"], run["traction_n"]
+    e = end_nodes(seg, run["box"])
+    a, b = e.cell_node[:, 0], e.cell_node[:, 1]
+    incident = [[] for _ in range(e.degree.size)]
+    for c in range(seg.shape[0]):
         incident[a[c]].append(c)
         incident[b[c]].append(c)
-    pts_s, deg_s = singular_points(seg, box, with_degree=True)
-    keys_s = {tuple(k) for k in np.round(pts_s / (1e-9 * scale)).astype(np.int64)}
     med = float(np.median(np.abs(tn)))
     out: dict[str, list] = {k: [] for k in BRANCH_KINDS}
-    for node in np.flatnonzero(deg != 2):
-        p = ends[first[node]]
-        if tuple(np.round(p / (1e-9 * scale)).astype(np.int64)) not in keys_s:
-            continue  # a fracture end on the box boundary
-        inc = incident[node]
+    for node in np.flatnonzero(e.singular):
+        p, inc = e.points[node], incident[node]
         away = np.array([(seg[c, 2:] if a[c] == node else seg[c, :2]) - p for c in inc])
         away /= np.linalg.norm(away, axis=1, keepdims=True)
         if len(inc) == 1:
@@ -190,7 +185,7 @@ def branch_profiles(run: dict, cells: int = 6) -> dict[str, np.ndarray]:
             chain, at = [c], node
             while len(chain) < cells:
                 nxt = b[chain[-1]] if a[chain[-1]] == at else a[chain[-1]]
-                if deg[nxt] != 2:
+                if e.degree[nxt] != 2:
                     break
                 at = nxt
                 chain.append(next(x for x in incident[nxt] if x != chain[-1]))

@@ -77,7 +77,7 @@ class MechanicsOperators:
 def tip_width(scene) -> float | None:
     """The MPSA crack-tip width of ``scene`` (``[solver] tip_width``; None for 0, the plain
     average), for every discretization of the model's mechanics (mechanics, Biot, thermal)."""
-    w = float(getattr(getattr(scene, "solver", None), "tip_width", 0.0) or 0.0)
+    w = float(scene.solver.tip_width)
     return w if w > 0 else None
 
 

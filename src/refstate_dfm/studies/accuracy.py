@@ -832,22 +832,44 @@ def fracture_error(coarse: FractureMesh, fine: FractureMesh, v_coarse: np.ndarra
     return _rel_l2(diff, avg, coarse.lengths)
 
 
-def singular_points(segments: np.ndarray, box: Sequence[float], *,
-                    with_degree: bool = False) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
-    """Fracture tips (cell ends of degree 1 off the box boundary) and intersections (degree >= 3)
-    of fracture cells given as segments, as an ``(n, 2)`` array; ``with_degree``: also each
-    point's degree (1 tip, 3 T, 4 X)."""
+@dataclass(frozen=True)
+class EndNodes:
+    """The cell ends of fracture cells given as segments, merged into nodes (coincident to
+    1e-9 of the extent): ``cell_node`` (Nfc, 2) the node of each cell's start and end,
+    ``points`` (m, 2), ``degree`` (m,) (cells per node), ``singular`` (m,) tips (degree 1 off the
+    box boundary) and intersections (degree >= 3)."""
+
+    cell_node: np.ndarray
+    points: np.ndarray
+    degree: np.ndarray
+    singular: np.ndarray
+
+
+def end_nodes(segments: np.ndarray, box: Sequence[float]) -> EndNodes:
+    """:class:`EndNodes` of ``segments`` (Nfc, 4) in ``box``."""
+    n = segments.shape[0]
     ends = np.concatenate([segments[:, :2], segments[:, 2:]])
     scale = max(float(np.ptp(ends)), 1.0)
     keys = np.round(ends / (1e-9 * scale)).astype(np.int64)
-    uniq, first, deg = np.unique(keys, axis=0, return_index=True, return_counts=True)
+    _, first, inv, deg = np.unique(keys, axis=0, return_index=True, return_inverse=True, return_counts=True)
     pts = ends[first]
     x0, y0, x1, y1 = (float(v) for v in box)
     tol = 1e-9 * scale
     on = ((np.abs(pts[:, 0] - x0) < tol) | (np.abs(pts[:, 0] - x1) < tol)
           | (np.abs(pts[:, 1] - y0) < tol) | (np.abs(pts[:, 1] - y1) < tol))
-    keep = ((deg == 1) & ~on) | (deg >= 3)
-    return (pts[keep], deg[keep]) if with_degree else pts[keep]
+    inv = inv.ravel()
+    return EndNodes(cell_node=np.column_stack([inv[:n], inv[n:]]), points=pts, degree=deg,
+                    singular=((deg == 1) & ~on) | (deg >= 3))
+
+
+def singular_points(segments: np.ndarray, box: Sequence[float], *,
+                    with_degree: bool = False) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
+    """Fracture tips (cell ends of degree 1 off the box boundary) and intersections (degree >= 3)
+    of fracture cells given as segments, as an ``(n, 2)`` array; ``with_degree``: also each
+    point's degree (1 tip, 3 T, 4 X)."""
+    e = end_nodes(segments, box)
+    pts = e.points[e.singular]
+    return (pts, e.degree[e.singular]) if with_degree else pts
 
 
 def region_masks(segments: np.ndarray, box: Sequence[float], h: float,
